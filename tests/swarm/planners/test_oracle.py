@@ -12,17 +12,8 @@ from swarm.belief import Belief
 from swarm.cooperation import Token
 from swarm.metrics import steps_to
 from swarm.planners import DecisionContext, PlannerConfig, make_planner, planner_class
-from swarm.planners.oracle import (
-    Geometry,
-    OracleParams,
-    OraclePlanner,
-    RouteSearch,
-    build_plan,
-    distance_fields,
-    naive_bound,
-    split_tour,
-    viewpoint_sets,
-)
+from swarm.planners.oracle import OracleParams, OraclePlanner, build_plan, naive_bound
+from swarm.routing import Geometry, RouteSearch, distance_fields, split_tour, viewpoint_sets
 from swarm.scenario import build_scenario
 from swarm.sim import simulate
 from world.maps import GridMap

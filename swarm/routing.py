@@ -1,0 +1,711 @@
+"""Routing over viewpoints: the machinery the known-map ``oracle`` and the online ``binswarm``
+planner share.
+
+A robot senses the 3x3 window of its cell, so covering a map means standing, at some time, on
+a *viewpoint* of every cell: a free cell whose window holds it. This module holds the pure
+pieces (numpy, no I/O, no clocks) of planning that on a grid:
+
+* :class:`Geometry`: a map padded by a wall ring and flattened, the cells reachable from the
+  robots and the cells still to cover;
+* :func:`distance_fields`: breadth-first distances from many sources at once (bit-parallel);
+* :func:`viewpoint_sets`: candidate viewpoint sets (greedy set cover; diagonal lanes 5 apart,
+  along which every move senses 5 new cells, the maximum);
+* :class:`RouteSearch` and :func:`split_tour`: min-makespan multi-robot routes with local search;
+* :class:`Plan`: routes plus each cell's responsible viewpoint and the move rule;
+* :func:`rehearse`: a plan played out exactly as the simulator runs it;
+* :func:`trim_to_budget`: routes cut to a step budget, keeping the most gain per move.
+
+The oracle plans once on the true map (see its module docstring for the full recipe); binswarm
+re-plans on what the robots have sensed, treating unknown cells as free.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from swarm.cooperation import decision_order
+from swarm.geometry import DIRECTIONS, WINDOW
+
+INF = 30000  # distance to an unreachable cell (fits int16)
+
+
+# --------------------------------------------------------------------------- the map
+
+
+class Geometry:
+    """The map padded by one wall ring and flattened (as in frontier.py): a neighbour or a window
+    cell of flat index ``i`` is ``i + offset``, with no bounds checks."""
+
+    def __init__(self, obstacles: np.ndarray, starts: np.ndarray, searched: np.ndarray | None = None) -> None:
+        """``obstacles``: the obstacles to plan around (the true map, or the known ones of a belief,
+        every other cell counting as free); ``searched``: cells already sensed, which need no
+        viewpoint (None: nothing yet)."""
+        h, w = obstacles.shape
+        self.h, self.w, self.stride = h, w, w + 2
+        free = np.zeros((h + 2, w + 2), bool)
+        free[1:-1, 1:-1] = ~np.asarray(obstacles, bool)
+        inside = np.zeros_like(free)
+        inside[1:-1, 1:-1] = True
+        self.starts = np.array([self.flat((int(r), int(c))) for r, c in starts], dtype=np.int64)
+        reach = np.zeros_like(free)
+        reach.ravel()[self.starts] = True
+        while True:  # 8-connected flood fill from the starts
+            grown = _dilate(reach) & free
+            if grown.sum() == reach.sum():
+                break
+            reach = grown
+        self.passable = reach.ravel()  # free cells reachable from the starts
+        self.need = (_dilate(reach) & inside).ravel()  # cells a robot can sense: the ones to cover
+        if searched is not None:
+            self.need &= ~self.pad(searched)
+        self.size = self.passable.size
+        self.moves = np.array([dr * self.stride + dc for dr, dc in DIRECTIONS], dtype=np.int64)
+        self.window = np.array([dr * self.stride + dc for dr, dc in WINDOW], dtype=np.int64)
+        rows, cols = np.divmod(np.arange(self.size), self.stride)
+        self.row, self.col = rows - 1, cols - 1  # map coordinates of every flat index
+
+    def flat(self, cell: tuple[int, int]) -> int:
+        return (cell[0] + 1) * self.stride + cell[1] + 1
+
+    def cell(self, index: int) -> tuple[int, int]:
+        r, c = divmod(int(index), self.stride)
+        return (r - 1, c - 1)
+
+    def pad(self, searched: np.ndarray) -> np.ndarray:
+        out = np.zeros((self.h + 2, self.w + 2), bool)
+        out[1:-1, 1:-1] = searched
+        return out.ravel()
+
+    def sense(self, searched: np.ndarray, index: int) -> None:
+        searched[index + self.window] = True
+
+
+def _dilate(mask: np.ndarray) -> np.ndarray:
+    """3x3 dilation of a 2-D mask (no wrap-around); extra trailing axes are carried along."""
+    a = mask.copy()
+    a[1:] |= mask[:-1]
+    a[:-1] |= mask[1:]
+    b = a.copy()
+    b[:, 1:] |= a[:, :-1]
+    b[:, :-1] |= a[:, 1:]
+    return b
+
+
+def distance_fields(geo: Geometry, sources: np.ndarray) -> np.ndarray:
+    """Breadth-first distances (moves on the 8-connected free grid) from every source to every
+    flat index: int16 (S, size), INF where unreachable.
+
+    All sources advance together, one bit each (a bit-parallel BFS): a layer is a 3x3 dilation
+    of packed bytes, and only the (cell, source) pairs first reached in that layer are unpacked.
+    """
+    s = len(sources)
+    nb = (s + 7) // 8
+    shape2 = (geo.h + 2, geo.w + 2)
+    reached = np.zeros((geo.size, nb), np.uint8)
+    src = np.arange(s)
+    np.bitwise_or.at(reached, (sources, src // 8), (0x80 >> (src % 8)).astype(np.uint8))
+    mask = np.where(geo.passable, 0xFF, 0).astype(np.uint8)[:, None]
+    dist = np.full((s, geo.size), INF, np.int16)
+    dist[src, sources] = 0
+    k = 0
+    while True:
+        k += 1
+        r2 = reached.reshape(shape2 + (nb,))
+        grown = _dilate(r2).reshape(geo.size, nb) & mask
+        new = grown & ~reached
+        hit = np.flatnonzero(new)
+        if hit.size == 0:
+            return dist
+        reached = grown
+        bits = np.unpackbits(new.ravel()[hit][:, None], axis=1)
+        which, bit = np.nonzero(bits)
+        byte = hit[which]
+        dist[(byte % nb) * 8 + bit, byte // nb] = k
+
+
+# --------------------------------------------------------------------------- viewpoint sets
+
+
+def _box_gain(geo: Geometry, uncovered: np.ndarray) -> np.ndarray:
+    """For every flat index: uncovered cells in its 3x3 window (window offsets stay inside the
+    padded array for every passable cell, which is all this is read for)."""
+    u = uncovered.astype(np.int16)
+    out = np.zeros(geo.size, np.int16)
+    lo, hi = geo.stride + 1, geo.size - geo.stride - 1
+    for off in geo.window:
+        out[lo:hi] += u[lo + off:hi + off]
+    return out
+
+
+def greedy_complete(geo: Geometry, chosen: list[int], uncovered: np.ndarray) -> list[int]:
+    """Add the passable cell covering the most uncovered cells until none is left (ties: the lowest
+    flat index, a row-major scan)."""
+    uncovered = uncovered.copy()
+    chosen = list(chosen)
+    while uncovered.any():
+        gain = _box_gain(geo, uncovered)
+        gain[~geo.passable] = -1
+        best = int(np.argmax(gain))
+        if gain[best] <= 0:
+            break  # nothing left that any reachable cell senses
+        chosen.append(best)
+        uncovered[best + geo.window] = False
+    return chosen
+
+
+def prune(geo: Geometry, chosen: list[int]) -> list[int]:
+    """Drop viewpoints whose window cells to cover are all covered by other viewpoints, trying the
+    ones covering the fewest such cells first (ties: the later chosen)."""
+    count = np.zeros(geo.size, np.int32)
+    for v in chosen:
+        count[v + geo.window] += 1
+    need = geo.need
+    rank = {v: k for k, v in enumerate(chosen)}
+    covers = {v: int(need[v + geo.window].sum()) for v in chosen}
+    keep = set(chosen)
+    for v in sorted(chosen, key=lambda v: (covers[v], -rank[v])):
+        cells = v + geo.window
+        cells = cells[need[cells]]
+        if (count[cells] >= 2).all():
+            keep.discard(v)
+            count[v + geo.window] -= 1
+    return [v for v in chosen if v in keep]
+
+
+def lane_runs(geo: Geometry, lane: np.ndarray, step: int, min_run: int) -> list[int]:
+    """Passable cells of ``lane`` in unbroken diagonal runs (flat step ``step``) of at least ``min_run`` cells."""
+    cells = lane & geo.passable
+    keep: list[int] = []
+    for v in np.flatnonzero(cells & ~np.roll(cells, step)).tolist():  # run starts
+        run = [v]
+        while run[-1] + step < geo.size and cells[run[-1] + step]:
+            run.append(run[-1] + step)
+        if len(run) >= min_run:
+            keep.extend(run)
+    return sorted(keep)
+
+
+def viewpoint_sets(geo: Geometry, kinds: tuple[str, ...], min_run: int = 3) -> list[tuple[str, list[int]]]:
+    """The candidate viewpoint sets, each a list of flat indices, named.
+
+    ``greedy``: greedy set cover from nothing. ``lanes-``/``lanes+``: the cells of the diagonal
+    lanes ``(r - c) mod 5 = k`` / ``(r + c) mod 5 = k`` that lie in unbroken runs of at least
+    ``min_run`` free cells, completed greedily; of the five offsets ``k`` the one whose lanes cross
+    the fewest obstacle cells (ties: the lowest). Every set is pruned of redundant viewpoints.
+    """
+    out: list[tuple[str, list[int]]] = []
+    if "greedy" in kinds:
+        out.append(("greedy", prune(geo, greedy_complete(geo, [], geo.need))))
+    if "lanes" in kinds:
+        inside = (geo.row >= 0) & (geo.row < geo.h) & (geo.col >= 0) & (geo.col < geo.w)
+        for name, key, step in (("lanes-", geo.row - geo.col, geo.stride + 1),
+                                ("lanes+", geo.row + geo.col, geo.stride - 1)):
+            k = min(range(5), key=lambda k: (int(((key % 5 == k) & inside & ~geo.passable).sum()), k))
+            chosen = lane_runs(geo, key % 5 == k, step, min_run)
+            covered = np.zeros(geo.size, bool)
+            for v in chosen:
+                covered[v + geo.window] = True
+            chosen = greedy_complete(geo, chosen, geo.need & ~covered)
+            out.append((f"{name}{k}", prune(geo, chosen)))
+    return out
+
+
+# --------------------------------------------------------------------------- routes
+
+
+class RouteSearch:
+    """Min-makespan open routes over nodes 0..N-1 (the robots' starts) and N.. (viewpoints).
+
+    Distances come as a matrix of moves. Moves are evaluated in numpy over all positions at once;
+    ``evals`` counts the candidate positions looked at, and the search stops at ``budget`` of
+    them (a work cap rather than a clock, so the result never depends on the machine).
+    Acceptance: see :meth:`_delta`.
+    """
+
+    def __init__(self, matrix: np.ndarray, robots: int, budget: int, max_segment: int = 3) -> None:
+        self.M = np.asarray(matrix, dtype=np.int64)
+        self.n = robots
+        self.budget = budget
+        self.evals = 0
+        self.max_segment = max_segment
+        self.offsets = np.zeros(robots)  # added to each route's length in the objective (see _delta)
+
+    def length(self, i: int, route: list[int]) -> int:
+        if not route:
+            return 0
+        seq = np.asarray([i] + route)
+        return int(self.M[seq[:-1], seq[1:]].sum())
+
+    # ---- construction
+    def construct(self) -> list[list[int]]:
+        """A single open route through every viewpoint (from robot 0's start), cut into N arcs."""
+        idx = np.concatenate([[0], np.arange(self.n, len(self.M))])
+        if self.n == 1:
+            return [self.nearest_neighbour()]
+        single = RouteSearch(self.M[np.ix_(idx, idx)], 1, self.budget // 2, self.max_segment)
+        tour = [int(idx[v]) for v in single.solve()[0]]
+        self.evals += single.evals
+        return split_tour(self.M, self.n, tour)
+
+    def nearest_neighbour(self) -> list[int]:
+        free = np.ones(len(self.M), bool)
+        free[: self.n] = False
+        route, here = [], 0
+        for _ in range(len(self.M) - self.n):
+            row = np.where(free, self.M[here], np.iinfo(np.int64).max)
+            here = int(np.argmin(row))
+            route.append(here)
+            free[here] = False
+        return route
+
+    # ---- moves
+    def two_opt(self, i: int, route: list[int]) -> bool:
+        """2-opt on one open route (start fixed, end free), best reversal per position; in place."""
+        M = self.M
+        seq = np.asarray([i] + route)
+        n = len(seq)
+        improved = False
+        k = 1
+        while k < n - 1 and self.evals < self.budget:
+            a, b = seq[k - 1], seq[k]
+            js = np.arange(k + 1, n)
+            c = seq[js]
+            delta = M[a, c] - M[a, b]
+            inner = js < n - 1
+            d = seq[js[inner] + 1]
+            delta[inner] += M[b, d] - M[c[inner], d]
+            self.evals += len(js)
+            j = int(np.argmin(delta))
+            if delta[j] < 0:
+                seq[k:js[j] + 1] = seq[k:js[j] + 1][::-1].copy()
+                improved = True
+                continue
+            k += 1
+        route[:] = seq[1:].tolist()
+        return improved
+
+    def _delta(self, lengths: list[int], a: int, new_a: np.ndarray, b: np.ndarray, new_b: np.ndarray) -> np.ndarray:
+        """Change of the objective for candidate moves that give route ``a`` the length ``new_a`` and
+        routes ``b`` (``b == a``: none) ``new_b``; +inf where the makespan would grow.
+
+        The objective is sum((L / max L) ** P) with a large P, a smooth stand-in for comparing the
+        sorted lengths: it falls when the longest route gets shorter, or when length moves from a
+        long route to a shorter one without making the longest longer."""
+        off = self.offsets
+        L = np.asarray(lengths, dtype=float) + off
+        top = max(float(L.max()), 1.0)
+        f = lambda x: (np.maximum(np.asarray(x, dtype=float), 0.0) / top) ** self.POWER  # noqa: E731
+        other = b != a
+        new_a = new_a + off[a]
+        new_b = new_b + off[b]
+        delta = f(new_a) - f(L[a]) + np.where(other, f(new_b) - f(L[b]), 0.0)
+        worse = (np.maximum(new_a, np.where(other, new_b, -np.inf)) > top)
+        return np.where(worse, np.inf, delta)
+
+    POWER = 12
+
+    def _positions(self, routes: list[list[int]]):
+        """Every route as [start] + viewpoints, concatenated: node, successor (-1 at the end),
+        route, edge length to the successor, and each route's offset."""
+        seqs = [[r] + route for r, route in enumerate(routes)]
+        U = np.fromiter((v for seq in seqs for v in seq), dtype=np.int64)
+        W = np.fromiter((seq[k + 1] if k + 1 < len(seq) else -1 for seq in seqs for k in range(len(seq))),
+                        dtype=np.int64)
+        R = np.fromiter((r for r, seq in enumerate(seqs) for _ in seq), dtype=np.int64)
+        E = np.where(W >= 0, self.M[U, np.maximum(W, 0)], 0)
+        offsets = np.cumsum([0] + [len(seq) for seq in seqs])[:-1]
+        return U, W, R, E, offsets
+
+    def or_opt(self, routes: list[list[int]], lengths: list[int], a: int) -> bool:
+        """Relocate a segment of 1..max_segment viewpoints of route ``a`` (maybe reversed) to the
+        best position of any route, every size, direction and position evaluated at once;
+        repeated along the route."""
+        M = self.M
+        improved = False
+        i = 0
+        U, W, R, E, off = self._positions(routes)
+        while i < len(routes[a]) and self.evals < self.budget:
+            ra = routes[a]
+            seqa = [a] + ra
+            sizes = list(range(1, min(self.max_segment, len(ra) - i) + 1))
+            xs, ys, gains, inners, rows = [], [], [], [], []
+            for size in sizes:
+                seg = seqa[i + 1:i + 1 + size]
+                p = seqa[i]
+                nx = seqa[i + 1 + size] if i + 1 + size < len(seqa) else None
+                gain = int(M[p, seg[0]] + ((M[seg[-1], nx] - M[p, nx]) if nx is not None else 0))
+                inner = int(sum(M[seg[k], seg[k + 1]] for k in range(size - 1)))
+                for rev in (False, True):
+                    x, y = (seg[-1], seg[0]) if rev else (seg[0], seg[-1])
+                    xs.append(x), ys.append(y), gains.append(gain), inners.append(inner), rows.append((size, rev))
+            x, y = np.array(xs)[:, None], np.array(ys)[:, None]
+            gain, inner = np.array(gains)[:, None], np.array(inners)[:, None]
+            cost = M[U[None, :], x] + np.where(W >= 0, M[y, np.maximum(W, 0)[None, :]] - E, 0)
+            intra = (R == a)[None, :]
+            new_a = np.where(intra, lengths[a] - gain + cost, lengths[a] - gain - inner)
+            new_b = np.asarray(lengths)[R][None, :] + inner + cost
+            delta = self._delta(lengths, a, new_a, np.broadcast_to(R, cost.shape), new_b)
+            for k, (size, _) in enumerate(rows):
+                delta[k, off[a] + i:off[a] + i + size + 1] = np.inf  # edges touching the segment
+            self.evals += delta.size
+            flat = int(np.argmin(delta))
+            k, q = divmod(flat, delta.shape[1])
+            if not delta[k, q] < -1e-12:
+                i += 1
+                continue
+            size, rev = rows[k]
+            b, j = int(R[q]), int(q - off[R[q]])  # insert after position j of [b] + routes[b]
+            piece = ra[i:i + size]
+            piece = piece[::-1] if rev else piece
+            if b == a:
+                rest = seqa[:i + 1] + seqa[i + 1 + size:]
+                if j > i:
+                    j -= size
+                rest[j + 1:j + 1] = piece
+                routes[a] = rest[1:]
+                lengths[a] = self.length(a, routes[a])
+            else:
+                del ra[i:i + size]
+                routes[b][j:j] = piece
+                lengths[a], lengths[b] = int(new_a[k, q]), int(new_b[k, q])
+            improved = True
+            U, W, R, E, off = self._positions(routes)
+        return improved
+
+    def two_opt_star(self, routes: list[list[int]], lengths: list[int], a: int) -> bool:
+        """Exchange the tails of route ``a`` and another route (the best such exchange); in place."""
+        M = self.M
+
+        def parts(r: int):
+            seq = np.asarray([r] + routes[r])
+            edges = M[seq[:-1], seq[1:]] if len(seq) > 1 else np.zeros(0, np.int64)
+            pref = np.concatenate([[0], np.cumsum(edges)])  # length of seq[:k+1]
+            tail = np.concatenate([pref[-1] - pref[1:], [0]])  # inner length of seq[k+1:]
+            nxt = np.concatenate([seq[1:], [-1]])
+            return seq, pref, tail, nxt
+
+        seqa, prefa, taila, nxta = parts(a)
+        best = None
+        for b in range(self.n):
+            if b == a or self.evals >= self.budget:
+                continue
+            seqb, prefb, tailb, nxtb = parts(b)
+            ab = np.where(nxtb[None, :] >= 0, M[seqa[:, None], np.maximum(nxtb, 0)[None, :]], 0)
+            ba = np.where(nxta[:, None] >= 0, M[np.maximum(nxta, 0)[:, None], seqb[None, :]], 0)
+            la = (prefa[:, None] + ab + tailb[None, :]).ravel()
+            lb = (prefb[None, :] + ba + taila[:, None]).ravel()
+            self.evals += la.size
+            delta = self._delta(lengths, a, la, np.full(la.size, b), lb)
+            q = int(np.argmin(delta))
+            if delta[q] < -1e-12 and (best is None or delta[q] < best[0]):
+                i, j = divmod(q, len(seqb))
+                best = (float(delta[q]), b, i, j, int(la[q]), int(lb[q]))
+        if best is None:
+            return False
+        _, b, i, j, la, lb = best
+        ra, rb = routes[a], routes[b]
+        routes[a], routes[b] = ra[:i] + rb[j:], rb[:j] + ra[i:]
+        lengths[a], lengths[b] = la, lb
+        return True
+
+    def solve(self, routes: list[list[int]] | None = None) -> list[list[int]]:
+        routes = routes if routes is not None else self.construct()
+        lengths = [self.length(i, r) for i, r in enumerate(routes)]
+        improved = True
+        while improved and self.evals < self.budget:
+            improved = False
+            for a in sorted(range(self.n), key=lambda r: (-lengths[r], r)):
+                if self.two_opt(a, routes[a]):
+                    lengths[a] = self.length(a, routes[a])
+                    improved = True
+            for a in sorted(range(self.n), key=lambda r: (-lengths[r], r)):
+                improved |= self.or_opt(routes, lengths, a)
+            if self.n > 1:
+                for a in sorted(range(self.n), key=lambda r: (-lengths[r], r)):
+                    improved |= self.two_opt_star(routes, lengths, a)
+        return routes
+
+
+def split_tour(M: np.ndarray, n: int, tour: list[int]) -> list[list[int]]:
+    """Cut a tour (read as a cycle) into ``n`` consecutive arcs, one per robot, each entered at its
+    first viewpoint, minimising the longest (start-to-arc distance + arc length). Robots take arcs
+    in the cyclic order of their nearest tour positions; both tour directions are tried, and the
+    smallest feasible makespan is found by bisection over every first cut at once."""
+    V = len(tour)
+    if V == 0:
+        return [[] for _ in range(n)]
+    best = None
+    for direction in (1, -1):
+        t = np.asarray(tour if direction == 1 else tour[::-1])
+        edges = M[t, np.roll(t, -1)]
+        pref = np.concatenate([[0], np.cumsum(np.concatenate([edges, edges]))])
+        D = M[:n][:, t]  # (robots, V)
+        order = sorted(range(n), key=lambda r: (int(np.argmin(D[r])), r))
+        first = np.arange(V)
+
+        def cover(T: int) -> np.ndarray:
+            """For every first cut: how far n arcs of makespan <= T reach (-1 if one is infeasible)."""
+            c = first.copy()
+            ok = np.ones(V, bool)
+            for r in order:
+                enter = D[r, c % V]
+                ok &= enter <= T
+                lim = T - enter + pref[np.minimum(c, 2 * V)]
+                c = np.searchsorted(pref, lim, side="right")  # one past the arc's last position
+                c = np.maximum(c, first)  # (infeasible cuts are masked by ok)
+            return np.where(ok, c - first, -1)
+
+        lo, hi = 0, int(pref[V]) + int(D.max())
+        while lo < hi:
+            mid = (lo + hi) // 2
+            if (cover(mid) >= V).any():
+                hi = mid
+            else:
+                lo = mid + 1
+        c1 = int(np.flatnonzero(cover(lo) >= V)[0])
+        if best is None or lo < best[0]:
+            best = (lo, t, D, pref, order, c1)
+    T, t, D, pref, order, c1 = best
+    routes: list[list[int]] = [[] for _ in range(n)]
+    c = c1
+    for r in order:
+        if c >= c1 + V:
+            break
+        lim = T - D[r, c % V] + pref[c]
+        end = min(int(np.searchsorted(pref, lim, side="right")), c1 + V)
+        routes[r] = [int(t[k % V]) for k in range(c, end)]
+        c = end
+    return routes
+
+
+# --------------------------------------------------------------------------- the plan
+
+
+class Plan:
+    """Routes of viewpoints per robot, each viewpoint's distance field and its assigned cells,
+    and the move rule that both the rehearsal and the real decisions use."""
+
+    def __init__(self, geo: Geometry, routes: list[list[int]], dist: np.ndarray, sources: np.ndarray,
+                 help_others: bool) -> None:
+        self.geo = geo
+        self.routes = [list(r) for r in routes]  # flat indices of viewpoints
+        self.dist = dist  # distance fields, one row per source
+        self.sources = sources  # flat index of each row's source (every candidate viewpoint and the starts)
+        self.row_of = {int(v): i for i, v in enumerate(sources.tolist())}  # a start keeps its own row
+        self.help_others = help_others
+        self.assign()
+
+    def leg(self, a: int, b: int) -> int:
+        return int(self.dist[self.row_of[a], b])
+
+    def assign(self) -> None:
+        """Each cell to cover goes to the viewpoint whose window covers it earliest in route time."""
+        geo = self.geo
+        when = np.full(geo.size, np.inf)
+        owner = np.full(geo.size, -1, np.int64)
+        for i, route in enumerate(self.routes):
+            t, prev = 0, int(geo.starts[i])
+            for v in route:
+                t += self.leg(prev, v)
+                prev = v
+                cells = v + geo.window
+                better = (when[cells] > t) | ((when[cells] == t) & (owner[cells] > v))
+                when[cells[better]] = t
+                owner[cells[better]] = v
+        owner[~geo.need] = -1
+        cells = np.flatnonzero(owner >= 0)
+        self.assigned = {v: np.zeros(0, np.int64) for r in self.routes for v in r}
+        if cells.size:
+            order = np.argsort(owner[cells], kind="stable")
+            cells = cells[order]
+            vs, starts = np.unique(owner[cells], return_index=True)
+            for v, part in zip(vs.tolist(), np.split(cells, starts[1:])):
+                self.assigned[v] = part
+        # for pending_all: every route's viewpoints in order, their cells concatenated
+        self._flat = np.array([v for r in self.routes for v in r], dtype=np.int64)
+        self._route_of = np.array([i for i, r in enumerate(self.routes) for _ in r], dtype=np.int64)
+        self._rows = np.array([self.row_of[int(v)] for v in self._flat], dtype=np.int64)
+        parts = [self.assigned[int(v)] for v in self._flat]
+        self._cells = np.concatenate(parts) if parts else np.zeros(0, np.int64)
+        self._owner_pos = np.repeat(np.arange(len(parts)), [len(x) for x in parts])
+
+    def pending_all(self, searched: np.ndarray) -> np.ndarray:
+        """pending(v) for every viewpoint of every route, in route order (``self._flat``)."""
+        out = np.zeros(len(self._flat), bool)
+        miss = ~searched[self._cells]
+        out[self._owner_pos[miss]] = True
+        return out
+
+    def pending(self, v: int, searched: np.ndarray) -> bool:
+        return not searched[self.assigned[v]].all()
+
+    def gain(self, cells: np.ndarray, searched: np.ndarray) -> np.ndarray:
+        """Unsearched cells to cover in the windows of ``cells``."""
+        win = cells[:, None] + self.geo.window[None, :]
+        return (self.geo.need[win] & ~searched[win]).sum(axis=1)
+
+    def help_target(self, robot: int, here: int, searched: np.ndarray, positions: list[int]) -> int | None:
+        """The pending viewpoint of another robot that this one reaches the furthest ahead of it
+        (the owner's estimated arrival, along its route, minus ours; ties: nearer, then the lower
+        flat index); with ``help`` off, the nearest pending one."""
+        pend = self.pending_all(searched) & (self._route_of != robot)
+        if not pend.any():
+            return None
+        vs, owners, rows = self._flat[pend], self._route_of[pend], self._rows[pend]
+        mine = self.dist[rows, here].astype(np.int64)
+        if self.help_others:
+            # owner's arrival: from its position to its first pending viewpoint, then leg by leg
+            first = np.ones(len(vs), bool)
+            first[1:] = owners[1:] != owners[:-1]
+            prev = np.where(first, np.asarray(positions, dtype=np.int64)[owners], np.roll(vs, 1))
+            leg = self.dist[rows, prev].astype(np.int64)
+            total = np.cumsum(leg)
+            base = np.maximum.accumulate(np.where(first, np.arange(len(vs)), 0))
+            eta = total - total[base] + leg[base]
+            ahead = eta - mine
+        else:
+            ahead = np.zeros(len(vs), np.int64)
+        pick = np.lexsort((vs, mine, -ahead))[0]
+        return int(vs[pick])
+
+    def cleanup_target(self, here: int, searched: np.ndarray) -> int | None:
+        """The nearest source cell whose window still holds unsearched cells to cover (a safety net:
+        cells no viewpoint of the routes owns, e.g. those of viewpoints trimmed off in budget mode)."""
+        left = self.gain(self.sources, searched) > 0
+        if not left.any():
+            return None
+        d = np.where(left, self.dist[:, here], INF + 1)
+        return int(self.sources[int(np.argmin(d))])
+
+    def step(self, robot: int, nxt: int, here: int, searched: np.ndarray, legal: np.ndarray,
+             positions: list[int]) -> tuple[int | None, int]:
+        """The move rule: (heading or None, the route index to keep for next time)."""
+        options = np.flatnonzero(legal)
+        if len(options) == 0:
+            return None, nxt
+        route = self.routes[robot]
+        while nxt < len(route) and not self.pending(route[nxt], searched):
+            nxt += 1
+        if nxt < len(route):
+            target = route[nxt]
+        else:
+            target = self.help_target(robot, here, searched, positions)
+            if target is None:
+                target = self.cleanup_target(here, searched)
+        cells = here + self.geo.moves[options]
+        if target is not None:
+            d = self.dist[self.row_of[target], cells]
+            keep = d == d.min()
+            options, cells = options[keep], cells[keep]
+        if len(options) > 1:
+            g = self.gain(cells, searched)
+            options = options[g == g.max()]
+        return int(options[0]), nxt
+
+
+@dataclass
+class Rehearsal:
+    curve: list[int]  # cells to cover searched after each step (index = step)
+    makespan: int | None  # first step with every cell to cover searched
+    finish: list[int | None] = None  # per robot: the step by which its own route was done
+
+    def covered_by(self, step: int) -> int:
+        return self.curve[min(step, len(self.curve) - 1)]
+
+
+def rehearse(plan: Plan, seed: int, limit: int, start_step: int = 0, searched: np.ndarray | None = None,
+             positions: list[int] | None = None) -> Rehearsal:
+    """Play the plan out as the simulator will: the swarm's order, legality and the move rule,
+    from ``start_step`` for ``limit`` steps, starting from ``searched`` (padded flat; None: the
+    start windows) with the robots at ``positions`` (None: the plan's starts).
+
+    Legality comes from ``plan.geo``: a robot's legal moves only ever concern the cells next to
+    it, which it has sensed, so on the true map the belief-based legality of the real run agrees.
+    On a belief's map (unknown cells free) this is what the robots expect, not what will happen."""
+    geo = plan.geo
+    n = len(geo.starts)
+    pos = [int(s) for s in (geo.starts if positions is None else positions)]
+    cells = np.array([geo.cell(p) for p in pos], dtype=np.int64)
+    if searched is None:
+        searched = np.zeros(geo.size, bool)
+        for p in pos:
+            geo.sense(searched, p)
+    else:
+        searched = searched.copy()
+    need = geo.need
+    total = int(need.sum())
+    curve = [int((searched & need).sum())]
+    nxt = [0] * n
+    finish: list[int | None] = [None] * n
+    for step in range(start_step, start_step + limit):
+        if curve[-1] >= total:
+            break
+        decided: dict[int, int] = {}
+        for rid in decision_order(cells, seed, step):
+            # swarm.cooperation.legal_moves on flat indices: not into an obstacle or off the map,
+            # not into the next cell of a robot decided before, nor the cell of one deciding later
+            blocked = set(decided.values()) | {pos[j] for j in range(n) if j != rid and j not in decided}
+            around = pos[rid] + geo.moves
+            legal = np.array([bool(geo.passable[c]) and int(c) not in blocked for c in around])
+            heading, nxt[rid] = plan.step(rid, nxt[rid], pos[rid], searched, legal, pos)
+            if finish[rid] is None and nxt[rid] >= len(plan.routes[rid]):
+                finish[rid] = step
+            decided[rid] = pos[rid] if heading is None else int(around[heading])
+        for rid in range(n):
+            pos[rid] = decided[rid]
+            cells[rid] = geo.cell(pos[rid])
+            geo.sense(searched, pos[rid])
+        curve.append(int((searched & need).sum()))
+    makespan = next((k for k, c in enumerate(curve) if c >= total), None)
+    return Rehearsal(curve, makespan, [f if f is not None else (makespan or len(curve) - 1) for f in finish])
+
+
+# --------------------------------------------------------------------------- budget
+
+
+def trim_to_budget(plan: Plan, budget: int) -> list[list[int]]:
+    """Routes trimmed to fit ``budget`` moves (by the route distances), dropping the viewpoints
+    with the least gain (assigned cells) per move saved first, then refilled with the dropped ones
+    that fit, most gain first, each where it adds the fewest moves."""
+    dist, row_of = plan.dist, plan.row_of
+    gain = {v: len(plan.assigned[v]) for r in plan.routes for v in r}
+    seqs = [[int(s)] + list(r) for s, r in zip(plan.geo.starts, plan.routes)]
+
+    def edges(seq: list[int]) -> np.ndarray:
+        rows = np.array([row_of[x] for x in seq[:-1]], dtype=np.int64)
+        return dist[rows, np.array(seq[1:], dtype=np.int64)].astype(np.int64)
+
+    dropped: list[int] = []
+    for seq in seqs:
+        e = edges(seq)
+        while len(seq) > 1 and e.sum() > budget:
+            arr = np.array(seq, dtype=np.int64)
+            # removing seq[p + 1]: its two edges go, the shortcut seq[p] -> seq[p + 2] comes
+            shortcut = dist[[row_of[x] for x in seq[:-2]], arr[2:]].astype(np.int64)
+            save = e.copy()
+            save[:-1] += e[1:] - shortcut
+            g = np.array([gain[v] for v in seq[1:]], dtype=float)
+            p = int(np.lexsort((arr[1:], -save, g / np.maximum(save, 1)))[0])
+            dropped.append(seq.pop(p + 1))
+            e = edges(seq) if len(seq) > 1 else np.zeros(0, np.int64)
+    dropped.sort(key=lambda v: (-gain[v], v))
+    lengths = [int(edges(seq).sum()) if len(seq) > 1 else 0 for seq in seqs]
+    for v in dropped:
+        row = dist[row_of[v]].astype(np.int64)
+        best = None
+        for i, seq in enumerate(seqs):
+            arr = np.array(seq, dtype=np.int64)
+            e = edges(seq) if len(seq) > 1 else np.zeros(0, np.int64)
+            add = np.concatenate([row[arr[:-1]] + row[arr[1:]] - e, [row[arr[-1]]]])  # after position p
+            fits = np.flatnonzero(lengths[i] + add <= budget)
+            if fits.size:
+                p = int(fits[np.argmin(add[fits])])
+                if best is None or (int(add[p]), i, p) < best:
+                    best = (int(add[p]), i, p)
+        if best is not None:
+            add, i, p = best
+            seqs[i].insert(p + 1, v)
+            lengths[i] += add
+    return [seq[1:] for seq in seqs]

@@ -298,7 +298,7 @@ class RobotProcess:
             order = decision_order(positions, cfg.seed, k, alive)
             token = self.token_for(k, order, shape, lo, hi, wait_s)
             t0 = time.perf_counter()
-            ctx = DecisionContext(self.robot, k, cfg.seed, positions, belief, heading, memory)
+            ctx = DecisionContext(self.robot, k, cfg.seed, positions, belief, heading, memory, cfg.steps)
             decision = take_turn(planner, ctx, token)
             t_done = time.perf_counter()
             timing = {"sense": t_sensed - t_start, "exchange": t_merged - t_sensed, "token": t0 - t_merged,

@@ -63,13 +63,14 @@ def share(robots: Iterable[RobotState], observations: list[Observation]) -> None
 
 
 def decide_step(planner: Planner, robots: list[RobotState], positions: np.ndarray, step: int,
-                seed: int, alive: np.ndarray | None = None) -> tuple[Token, dict[int, tuple[int, int]]]:
+                seed: int, alive: np.ndarray | None = None,
+                budget: int | None = None) -> tuple[Token, dict[int, tuple[int, int]]]:
     """Algorithm 4 for one step: the order, then each robot's turn with the token."""
     order = decision_order(positions, seed, step, alive)
     token = Token(step, order)
     for rid in order:
         state = robots[rid]
-        ctx = DecisionContext(rid, step, seed, positions, state.belief, state.heading, state.memory)
+        ctx = DecisionContext(rid, step, seed, positions, state.belief, state.heading, state.memory, budget)
         decision = take_turn(planner, ctx, token)
         state.planned = decision.path
     return token, dict(token.decided)
@@ -111,7 +112,7 @@ def simulate(scenario: Scenario, algorithm: str = "proposed", config: PlannerCon
         snapshots[0] = robots[0].belief.Q.copy()
     for step in range(scenario.steps):
         positions = world.positions.copy()
-        token, proposed = decide_step(planner, robots, positions, step, scenario.seed)
+        token, proposed = decide_step(planner, robots, positions, step, scenario.seed, budget=scenario.steps)
         records.append(StepRecord(step, token.order, {i: robots[i].planned for i in token.order}))
         arb = world.arbitrate(proposed)
         for rid, reason in arb.refused:

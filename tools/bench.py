@@ -1050,7 +1050,7 @@ def timed_run(scenario, algorithm: str, config: PlannerConfig | None = None, pla
             break
         positions = world.positions.copy()
         t0 = clock()
-        token, proposed = decide_step(planner, robots, positions, step, scenario.seed)
+        token, proposed = decide_step(planner, robots, positions, step, scenario.seed, budget=scenario.steps)
         t1 = clock()
         arb = world.arbitrate(proposed)
         for i in range(n):

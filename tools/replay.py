@@ -84,6 +84,7 @@ def verify(rec: Recording) -> Verification:
     config = config_from_dict(rec.params())
     planner = make_planner(rec.meta["algorithm"], config)
     seed, n = int(rec.meta["seed"]), int(rec.meta["robots"])
+    budget = int(rec.meta["steps"]) if "steps" in rec.meta else None
     beliefs = [Belief.empty(shape, config.bin) for _ in range(n)]
     headings: list[int | None] = [None] * n
     memory: list[dict] = [{} for _ in range(n)]
@@ -128,7 +129,7 @@ def verify(rec: Recording) -> Verification:
                 out.mismatches.append(f"step {k}: no token recorded for robot {r}")
                 continue
             here = (int(positions[r][0]), int(positions[r][1]))
-            ctx = DecisionContext(r, k, seed, positions, beliefs[r], headings[r], memory[r])
+            ctx = DecisionContext(r, k, seed, positions, beliefs[r], headings[r], memory[r], budget)
             decision = take_turn(planner, ctx, token)
             out.decisions += 1
             move = inputs.moves.get(r)

@@ -40,6 +40,7 @@ class DecisionContext:
     belief: Belief  # this robot's own copy
     heading: int | None  # heading of this robot's last move
     memory: dict[str, Any]  # this robot's persistent planner memory
+    budget: int | None = None  # the run's step budget (None: unknown); only budget-aware planners read it
 
     @property
     def cell(self) -> Cell:

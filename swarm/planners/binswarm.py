@@ -1,42 +1,102 @@
-"""binswarm prototype v5: persistent block routes (memory + token) + weighted look-ahead sweep."""
+"""`binswarm`: the project's own online planner -- routes over viewpoints, re-planned on what the
+swarm has sensed, passed down the paper's ordered decision chain.
+
+Why
+---
+The paper's DMPC stalls in its end game (its BIN settles on a plateau in exhausted regions and the
+pull of far unsearched cells fades within a few cells), so it almost never reaches 100 %. The
+known-map ``oracle`` shows what a plan can do when the map is known: a set of *viewpoints* whose
+3x3 windows cover every cell, routed over the robots to minimise the longest route. binswarm does
+the same online, with only what the robots have sensed.
+
+What it takes from the paper
+----------------------------
+* **The shared belief** each robot keeps (its BIN copy's searched map and known obstacles: the
+  BIN's external input, eq. (5)) is the only map it plans on; the BIN activity itself is not
+  used as a value (its plateau is what stalls the paper's method).
+* **The ordered decision token** (Algorithms 3-4): the first robot of a step's order (random,
+  then nearest neighbour) re-plans and puts the routes into the token; every later robot reads
+  them from the token it receives, and the legality rules of the chain (no robot enters a cell
+  claimed earlier in the order, nor the cell of one deciding later) are the paper's.
+* **Look-ahead** (the idea of eq. (17)): instead of L moves, the whole remaining search is
+  planned and rehearsed, and the plan is re-made on a receding horizon.
+
+What it adds
+------------
+1. **Optimistic viewpoint routing.** Every known obstacle is avoided; every unknown cell counts as
+   free. The cells to cover are the unsearched ones a robot could sense (:class:`swarm.routing.
+   Geometry`); viewpoints come from greedy set cover and from diagonal lanes 5 apart (a diagonal
+   move senses 5 new cells, the most any move can), and routes minimise the makespan with local
+   search (:mod:`swarm.routing`, shared with the oracle).
+2. **Warm repair, not re-planning from scratch.** Every ``replan_every`` steps the current
+   routes are repaired: viewpoints already seen, or found to be obstacles or unreachable, are
+   dropped; cells no remaining viewpoint covers get new viewpoints (greedy cover), inserted where
+   they add least; local search then improves the routes starting from them. Planning from
+   scratch every step was tried: the robots then change their minds too often (on 20x20 with 4
+   robots, 41 median steps to 100 % against 40.5 with repair; 200 against 174 on one 40x40 map).
+   Every ``fresh_every`` steps a plan from scratch competes with the repaired one; each is
+   *rehearsed* on the belief's map (unknown cells free) with the real order and legality rules,
+   and the fresh one is kept only when it finishes sooner.
+3. **Budget awareness.** When the rehearsed plan would not finish within the run's remaining
+   step budget, routes are trimmed to the budget (dropping the viewpoints with the least gain per
+   move, :func:`swarm.routing.trim_to_budget`), each trim rehearsed up to the budget, and the one
+   covering the most cells by then is kept.
+4. **Moving.** A robot skips viewpoints of its route that no longer sense anything and heads for
+   the next: among the legal first moves of a shortest path (breadth-first over known-free and
+   unknown cells, from its own search) it takes the one sensing the most unsearched cells, then
+   the lowest heading. A robot whose route is done helps: it goes for the pending viewpoint of
+   another robot that it would reach furthest ahead of that robot's planned arrival; failing
+   that, for the nearest cell that still senses something.
+
+Decentralised as the swarm runs it
+----------------------------------
+A robot decides from its belief, the positions and the token it received; the plan it adopted
+lives in its own ``ctx.memory``. The token carries the plan (``token.extra["binswarm_plan"]``:
+the step it was made, each robot's route as flat cell indices and each viewpoint's planned
+arrival step) only on re-planning steps; on the others each robot follows the plan in its memory.
+A robot that missed a plan (it was restarted, or a token was lost) follows its old one, or, with
+none, re-plans on its own. Everything is deterministic, so `swarm launch` reproduces `swarm sim`.
+
+Scale
+-----
+Routing needs a distance field per viewpoint: past ``max_cells`` map cells (default 6400,
+an 80x80 map) binswarm falls back to the ``frontier`` planner's decisions (coordinated frontier),
+which stay in the milliseconds on 200x200 maps with 50 robots.
+"""
 
 from __future__ import annotations
 
 from dataclasses import dataclass, fields
-from functools import lru_cache
 from typing import Any
 
 import numpy as np
 
 from swarm.cooperation import Token
-from swarm.geometry import DIRECTIONS, WINDOW
 from swarm.planners.base import Decision, DecisionContext, Planner
-from swarm.planners.frontier import Search, padded_grid, wavefront
+from swarm.planners.frontier import (FrontierPlanner, Goal, PaddedGrid, Search, first_move,
+                                     padded_grid, route, wavefront)
 from swarm.rng import Purpose
+from swarm.routing import (Geometry, Plan, Rehearsal, RouteSearch, distance_fields, greedy_complete, rehearse,
+                           trim_to_budget, viewpoint_sets)
 
-CLAIM_KEY = "binswarm_claim"
-PLAN_KEY = "binswarm_plan"
+PLAN_KEY = "binswarm_plan"  # token.extra: the plan made this step by the first robot of the order
+MEMORY_KEY = "binswarm"  # ctx.memory: the plan this robot follows and its place on its route
+TRIM_SLACK = (0.0, 0.1, 0.2, 0.3)  # budget mode: routes trimmed to the remaining budget * (1 + slack)
+REHEARSAL_CAP = 4  # rehearsals run for at most this many times the map's rows + columns steps
+MAX_PATH = 12  # a Decision carries the whole way to its target when it is at most this far
 
 
 @dataclass(frozen=True)
 class BinswarmParams:
-    horizon: int = 3
-    max_turn: int = 2
-    lam: float = 1.0
-    gamma: float = 0.9
-    beta: float = 0.2
-    block: int = 5
-    rate: float = 3.0
-    disc: float = 1.0
-    w_first: float = 1.0
-    w_second: float = 0.7
-    w_own: float = 0.4
-    w_other: float = 0.1
-    rebalance: int = 3
-    hysteresis: float = 1.0
-    persist: bool = True
-    construct: str = "nn"
-    goto_beta: float = 0.05
+    """Knobs; override with ``PlannerConfig(options={"binswarm": {...}})``."""
+
+    replan_every: int = 5  # repair the routes every this many steps
+    fresh_every: int = 20  # and let a plan from scratch compete every this many (0: never)
+    search_work: int = 100_000  # local-search work cap per plan (candidate positions looked at)
+    viewpoints: str = "greedy,lanes"  # viewpoint sets of a fresh plan
+    budget_aware: bool = True  # trim the routes when the remaining budget is too short
+    help: bool = True  # a robot with its route done helps the others
+    max_cells: int = 6400  # larger maps: coordinated-frontier decisions instead of routing
 
     @classmethod
     def from_options(cls, options: dict[str, Any]) -> "BinswarmParams":
@@ -45,237 +105,198 @@ class BinswarmParams:
         unknown = set(given) - known
         if unknown:
             raise ValueError(f"binswarm: unknown option(s) {', '.join(sorted(unknown))}")
-        return cls(**given)
+        params = cls(**given)
+        if params.replan_every < 1 or params.fresh_every < 0 or params.search_work < 0:
+            raise ValueError("binswarm: replan_every must be >= 1, fresh_every and search_work >= 0")
+        for v in params.viewpoint_sets:
+            if v not in ("greedy", "lanes"):
+                raise ValueError(f"binswarm: unknown viewpoint set {v!r} (greedy, lanes)")
+        return params
+
+    @property
+    def viewpoint_sets(self) -> tuple[str, ...]:
+        return tuple(x for x in self.viewpoints.replace(" ", "").split(",") if x)
 
 
-# --------------------------------------------------------------------------- look-ahead table
+# --------------------------------------------------------------------------- planning (pure)
 
 
 @dataclass(frozen=True)
-class Table:
-    L: int
-    R: int
-    side: int
-    first: np.ndarray
-    offsets: np.ndarray  # (S, L, 2)
-    pos: np.ndarray  # (S, L) patch flat index
-    new: np.ndarray  # (S, L, 9) patch flat idx first swept at step l; sentinel
-    union: np.ndarray  # (S, M)
-    pairs: np.ndarray  # (S, P, 2)
+class RoutePlan:
+    """What the token carries: when the plan was made, each robot's viewpoints (flat indices of
+    the padded map) and the step each is planned to be reached."""
+
+    step: int
+    routes: tuple[tuple[int, ...], ...]
+    eta: tuple[tuple[int, ...], ...]
+
+    def to_msg(self) -> dict[str, Any]:
+        return {"step": self.step, "routes": [list(r) for r in self.routes], "eta": [list(e) for e in self.eta]}
+
+    @classmethod
+    def from_msg(cls, msg: Any, robots: int, size: int) -> "RoutePlan | None":
+        """The plan in a token, or None when it is missing or malformed (then it is ignored)."""
+        try:
+            step = int(msg["step"])
+            routes = tuple(tuple(int(v) for v in r) for r in msg["routes"])
+            eta = tuple(tuple(int(t) for t in e) for e in msg["eta"])
+        except (KeyError, TypeError, ValueError):
+            return None
+        if len(routes) != robots or len(eta) != robots or any(len(r) != len(e) for r, e in zip(routes, eta)):
+            return None
+        if any(not 0 <= v < size for r in routes for v in r):
+            return None
+        return cls(step, routes, eta)
 
 
-@lru_cache(maxsize=16)
-def table(L: int, max_turn: int) -> Table:
-    seqs = [[d] for d in range(8)]
-    for _ in range(L - 1):
-        seqs = [s + [(s[-1] + t) % 8] for s in seqs for t in range(-max_turn, max_turn + 1)]
-    H = np.array(seqs, dtype=np.int64).reshape(-1, L)
-    S = len(H)
-    off = np.cumsum(DIRECTIONS[H], axis=1)
-    R = L + 2
-    side = 2 * R + 1
-    sent = side * side
-
-    def flat(rc):
-        return (rc[..., 0] + R) * side + (rc[..., 1] + R)
-
-    pos = flat(off)
-    win = flat(off[:, :, None, :] + WINDOW[None, None])  # (S, L, 9)
-    new = win.copy()
-    for l in range(1, L):
-        earlier = win[:, :l, :].reshape(S, 1, -1)
-        seen = (win[:, l, :, None] == earlier).any(-1)
-        new[:, l, :][seen] = sent
-    unions, pairs = [], []
-    for s in range(S):
-        u = sorted(set(win[s].ravel().tolist()))
-        us = set(u)
-        pr = []
-        for x in u:
-            r, c = divmod(x, side)
-            for y in ((r + 1) * side + c, r * side + c + 1):
-                if y in us:
-                    pr.append((x, y))
-        unions.append(u)
-        pairs.append(pr)
-    M = max(len(u) for u in unions)
-    P = max(len(p) for p in pairs)
-    union = np.full((S, M), sent, np.int64)
-    pair = np.full((S, P, 2), sent, np.int64)
-    for s in range(S):
-        union[s, :len(unions[s])] = unions[s]
-        if pairs[s]:
-            pair[s, :len(pairs[s])] = pairs[s]
-    return Table(L, R, side, H[:, 0].copy(), off, pos, new, union, pair)
+def _geometry(ctx: DecisionContext) -> Geometry:
+    """The belief as a routing map: known obstacles blocked, unknown cells free, searched cells done."""
+    return Geometry(ctx.belief.obstacle, ctx.positions, ctx.belief.searched)
 
 
-def patch(values: np.ndarray, cell, radius: int, fill) -> np.ndarray:
-    h, w = values.shape
-    r, c = cell
-    side = 2 * radius + 1
-    out = np.full((side, side), fill, dtype=values.dtype)
-    r0, r1 = max(r - radius, 0), min(r + radius + 1, h)
-    c0, c1 = max(c - radius, 0), min(c + radius + 1, w)
-    out[r0 - (r - radius):r1 - (r - radius), c0 - (c - radius):c1 - (c - radius)] = values[r0:r1, c0:c1]
+def _solve(geo: Geometry, routes: list[list[int]] | None, extra: list[int], work: int,
+           help_others: bool) -> Plan:
+    """Routes over the viewpoints of ``routes`` plus ``extra`` with local search; ``routes`` None:
+    built from scratch (one tour cut into arcs), else warm-started from them, each extra viewpoint
+    inserted where it makes its route the shortest."""
+    n = len(geo.starts)
+    on_start = set(geo.starts.tolist())
+    base = [[v for v in r if v not in on_start] for r in routes] if routes is not None else [[] for _ in range(n)]
+    vs = sorted({v for r in base for v in r} | set(extra) - on_start)
+    sources = np.concatenate([geo.starts, np.array(vs, dtype=np.int64)])  # route-search node k = sources[k]
+    dist = distance_fields(geo, sources)
+    M = dist[:, sources].astype(np.int64)
+    node_of = {int(v): k for k, v in enumerate(sources.tolist())}
+    search = RouteSearch(M, n, work)
+    if routes is None:
+        solved = search.solve()
+    else:
+        seqs = [[node_of[v] for v in r] for r in base]
+        lengths = [search.length(i, s) for i, s in enumerate(seqs)]
+        placed = {k for s in seqs for k in s}
+        for v in extra:
+            k = node_of.get(v)
+            if k is None or k < n or k in placed:
+                continue
+            best = None
+            for i, s in enumerate(seqs):
+                full = np.array([i] + s, dtype=np.int64)
+                add = M[full, k].copy()  # after position p of the route (its start is p = 0)
+                add[:-1] += M[k, full[1:]] - M[full[:-1], full[1:]]
+                p = int(np.argmin(add))
+                key = (lengths[i] + int(add[p]), int(add[p]), i, p)
+                best = key if best is None or key < best else best
+            _, add, i, p = best
+            seqs[i].insert(p, k)
+            lengths[i] += add
+            placed.add(k)
+        solved = search.solve(seqs)
+    return Plan(geo, [[int(sources[k]) for k in r] for r in solved], dist, sources, help_others)
+
+
+def repair(geo: Geometry, routes: list[list[int]], params: BinswarmParams) -> Plan:
+    """The routes kept where they still make sense, completed to cover every cell left, improved."""
+    window = geo.window
+    kept = [[v for v in r if geo.passable[v] and geo.need[v + window].any()] for r in routes]
+    covered = np.zeros(geo.size, bool)
+    for r in kept:
+        for v in r:
+            covered[v + window] = True
+    extra = greedy_complete(geo, [], geo.need & ~covered)
+    return _solve(geo, kept, extra, params.search_work, params.help)
+
+
+def fresh(geo: Geometry, params: BinswarmParams) -> list[Plan]:
+    """Plans from scratch, one per viewpoint set."""
+    return [_solve(geo, None, vs, params.search_work, params.help)
+            for _, vs in viewpoint_sets(geo, params.viewpoint_sets)]
+
+
+def _rehearsal(plan: Plan, ctx: DecisionContext, searched: np.ndarray, limit: int) -> Rehearsal:
+    return rehearse(plan, ctx.seed, limit, ctx.step, searched, [int(s) for s in plan.geo.starts])
+
+
+def _finish(r: Rehearsal) -> tuple[int, int]:
+    """Sooner is better; then more cells covered early."""
+    return (r.makespan if r.makespan is not None else 10 ** 9, -sum(r.curve))
+
+
+def make_plan(ctx: DecisionContext, previous: RoutePlan | None, params: BinswarmParams) -> RoutePlan:
+    """The plan for the swarm from this robot's belief: repaired from ``previous`` (fresh when
+    there is none, or competing with a fresh one every ``fresh_every`` steps), trimmed to the
+    remaining budget when it would not finish in it."""
+    geo = _geometry(ctx)
+    searched = geo.pad(ctx.belief.searched)
+    cap = REHEARSAL_CAP * (geo.h + geo.w)
+    if previous is None:
+        candidates = fresh(geo, params)
+    else:
+        candidates = [repair(geo, [list(r) for r in previous.routes], params)]
+        if params.fresh_every and ctx.step % params.fresh_every == 0:
+            candidates += fresh(geo, params)
+    rehearsed = [(p, _rehearsal(p, ctx, searched, cap)) for p in candidates]
+    plan, rh = min(rehearsed, key=lambda pr: _finish(pr[1]))  # the first (repaired) wins ties
+    left = None if ctx.budget is None else ctx.budget - ctx.step
+    if params.budget_aware and left is not None and left > 0 and (rh.makespan is None or rh.makespan > left):
+        options = [(rh.covered_by(left), 0, plan)]
+        for j, slack in enumerate(TRIM_SLACK):
+            trimmed = Plan(geo, trim_to_budget(plan, left + round(left * slack)), plan.dist, plan.sources,
+                           params.help)
+            options.append((_rehearsal(trimmed, ctx, searched, left).covered_by(left), -j - 1, trimmed))
+        plan = max(options, key=lambda o: o[:2])[2]
+    return RoutePlan(ctx.step, tuple(tuple(r) for r in plan.routes), tuple(tuple(e) for e in _etas(plan, ctx.step)))
+
+
+def _etas(plan: Plan, step: int) -> list[list[int]]:
+    """Planned arrival step at every viewpoint of every route."""
+    out = []
+    for i, r in enumerate(plan.routes):
+        t, prev, e = step, int(plan.geo.starts[i]), []
+        for v in r:
+            t += plan.leg(prev, v)
+            prev = v
+            e.append(t)
+        out.append(e)
     return out
 
 
-# --------------------------------------------------------------------------- block routes
+# --------------------------------------------------------------------------- moving (pure)
 
 
-@dataclass
-class Blocks:
-    B: int
-    nbc: int
-    cnt: np.ndarray  # unsearched cells per block
-    rep: np.ndarray  # (nb, 2) representative cell (centroid of unsearched cells)
+def _reach(grid: PaddedGrid, here: int) -> Search:
+    search = Search.empty(grid.passable.size)
+    for _ in wavefront(grid, here, search):
+        pass
+    return search
 
 
-def blocks_of(unsearched: np.ndarray, B: int) -> Blocks:
-    h, w = unsearched.shape
-    nbr, nbc = -(-h // B), -(-w // B)
-    rr, cc = np.nonzero(unsearched)
-    bid = (rr // B) * nbc + (cc // B)
-    nb = nbr * nbc
-    cnt = np.bincount(bid, minlength=nb)
-    sr = np.bincount(bid, weights=rr, minlength=nb)
-    sc = np.bincount(bid, weights=cc, minlength=nb)
-    safe = np.maximum(cnt, 1)
-    rep = np.stack([np.round(sr / safe), np.round(sc / safe)], axis=1)
-    return Blocks(B, nbc, cnt, rep)
-
-
-class Router:
-    def __init__(self, blk: Blocks, positions: np.ndarray, p: BinswarmParams) -> None:
-        self.blk = blk
-        self.pos = np.asarray(positions, float)
-        self.p = p
-        self.work = blk.cnt / p.rate
-        self.cut = p.disc * blk.B
-
-    def travel(self, a: np.ndarray, b: np.ndarray) -> np.ndarray:
-        return np.maximum(0.0, np.abs(a - b).max(axis=-1) - self.cut)
-
-    def points(self, i: int, route: list[int]) -> np.ndarray:
-        return np.vstack([self.pos[i][None, :], self.blk.rep[route]]) if route else self.pos[i][None, :]
-
-    def cost(self, i: int, route: list[int]) -> float:
-        if not route:
-            return 0.0
-        pts = self.points(i, route)
-        return float(self.travel(pts[:-1], pts[1:]).sum() + self.work[route].sum())
-
-    def insertion(self, i: int, route: list[int], j: int) -> tuple[float, int]:
-        """Cheapest increase of route cost by inserting block j, and where."""
-        pts = self.points(i, route)
-        dj = self.travel(pts, self.blk.rep[j])
-        m = len(route)
-        delta = np.empty(m + 1)
-        delta[m] = dj[m]
-        if m:
-            delta[:m] = dj[:m] + dj[1:] - self.travel(pts[:-1], pts[1:])
-        k = int(np.argmin(delta))
-        return float(delta[k] + self.work[j]), k
-
-    def removal(self, i: int, route: list[int]) -> np.ndarray:
-        """Saving of removing each block of the route."""
-        pts = self.points(i, route)
-        seg = self.travel(pts[:-1], pts[1:])  # seg[k]: pts[k] -> pts[k+1] (= route[k])
-        m = len(route)
-        save = np.empty(m)
-        for k in range(m):
-            if k + 1 < m:
-                save[k] = seg[k] + seg[k + 1] - float(self.travel(pts[k], pts[k + 2]))
-            else:
-                save[k] = seg[k]
-        return save + self.work[route]
-
-    def build_nn(self, routes: list[list[int]], todo: list[int]) -> list[list[int]]:
-        """Parallel nearest neighbour: the robot whose route ends earliest extends it by the
-        nearest unplanned block (ties: lower block id, then lower robot id)."""
-        n = len(routes)
-        if not todo:
-            return routes
-        cost = np.array([self.cost(i, routes[i]) for i in range(n)])
-        end = np.array([self.points(i, routes[i])[-1] for i in range(n)])
-        left = np.array(sorted(todo), np.int64)
-        alive = np.ones(len(left), bool)
-        while alive.any():
-            i = int(np.lexsort((np.arange(n), cost))[0])
-            idx = np.flatnonzero(alive)
-            d = self.travel(self.blk.rep[left[idx]], end[i])
-            k = int(idx[int(np.argmin(d))])
-            j = int(left[k])
-            alive[k] = False
-            routes[i].append(j)
-            cost[i] += float(self.travel(end[i], self.blk.rep[j])) + self.work[j]
-            end[i] = self.blk.rep[j]
-        return routes
-
-    def build(self, routes: list[list[int]], todo: list[int]) -> list[list[int]]:
-        n = len(routes)
-        cost = np.array([self.cost(i, routes[i]) for i in range(n)])
-        if not todo:
-            return routes
-        todo_a = np.array(todo, np.int64)
-        dmin = np.abs(self.blk.rep[todo_a][:, None, :] - self.pos[None, :, :]).max(axis=2).min(axis=1)
-        order = todo_a[np.lexsort((todo_a, -dmin))]
-        for j in order.tolist():
-            span = float(cost.max())
-            best = None
-            for i in range(n):
-                inc, k = self.insertion(i, routes[i], j)
-                key = (max(cost[i] + inc, span), inc, i)
-                if best is None or key < best[0]:
-                    best = (key, i, k, inc)
-            _, i, k, inc = best
-            routes[i].insert(k, j)
-            cost[i] += inc
-        return routes
-
-    def rebalance(self, routes: list[list[int]], moves: int, hysteresis: float) -> list[list[int]]:
-        n = len(routes)
-        for _ in range(moves):
-            cost = np.array([self.cost(i, routes[i]) for i in range(n)])
-            a = int(np.argmax(cost))
-            if not routes[a]:
-                break
-            save = self.removal(a, routes[a])
-            best = None
-            for k in range(len(routes[a])):
-                j = routes[a][k]
-                for i in range(n):
-                    if i == a:
-                        continue
-                    inc, pos = self.insertion(i, routes[i], j)
-                    new_span = max(cost[a] - save[k], cost[i] + inc)
-                    gain = cost[a] - new_span
-                    key = (-gain, inc, k, i)
-                    if gain > hysteresis and (best is None or key < best[0]):
-                        best = (key, k, i, pos)
-            if best is None:
-                break
-            _, k, i, pos = best
-            j = routes[a].pop(k)
-            routes[i].insert(pos, j)
-        return routes
-
-
-def make_plan(unsearched: np.ndarray, positions: np.ndarray, p: BinswarmParams,
-              previous: list[list[int]] | None) -> list[list[int]]:
-    blk = blocks_of(unsearched, p.block)
-    router = Router(blk, positions, p)
-    n = len(positions)
-    live = set(np.flatnonzero(blk.cnt > 0).tolist())
-    if previous is not None and len(previous) == n:
-        routes = [[int(j) for j in rt if int(j) in live] for rt in previous]
-    else:
-        routes = [[] for _ in range(n)]
-    placed = {j for rt in routes for j in rt}
-    todo = sorted(live - placed)
-    routes = router.build_nn(routes, todo) if p.construct == "nn" else router.build(routes, todo)
-    routes = router.rebalance(routes, p.rebalance, p.hysteresis)
-    return routes
+def target_of(plan: RoutePlan, robot: int, nxt: int, grid: PaddedGrid, search: Search, now: int,
+              help_others: bool) -> tuple[int | None, int]:
+    """(the cell to head for, the route position to keep): the next viewpoint of its route that
+    still senses something and is reachable; when the route is done, another robot's such
+    viewpoint it would reach furthest ahead of that robot's planned arrival (ties: nearer, then
+    the lower index); failing that, the nearest reachable cell that senses something."""
+    route_ = plan.routes[robot]
+    while nxt < len(route_) and not (grid.sensed[route_[nxt]] > 0 and search.dist[route_[nxt]] > 0):
+        nxt += 1
+    if nxt < len(route_):
+        return route_[nxt], nxt
+    if help_others:
+        best = None
+        for j, (r, eta) in enumerate(zip(plan.routes, plan.eta)):
+            if j == robot:
+                continue
+            for v, t in zip(r, eta):
+                d = int(search.dist[v])
+                if d > 0 and grid.sensed[v] > 0:
+                    key = (-(t - now - d), d, v)
+                    best = key if best is None or key < best else best
+        if best is not None:
+            return best[2], nxt
+    live = np.flatnonzero((search.dist > 0) & (grid.sensed > 0))
+    if live.size == 0:
+        return None, nxt
+    return int(live[np.lexsort((live, search.dist[live]))[0]]), nxt
 
 
 # --------------------------------------------------------------------------- the planner
@@ -283,122 +304,52 @@ def make_plan(unsearched: np.ndarray, positions: np.ndarray, p: BinswarmParams,
 
 class BinswarmPlanner(Planner):
     name = "binswarm"
+    reads_budget = True  # budget mode trims the routes (the bench runs it with the paper's budget too)
 
-    @property
-    def params(self) -> BinswarmParams:
-        return BinswarmParams.from_options(self.config.options)
+    def __init__(self, config=None) -> None:
+        super().__init__(config)
+        self.params = BinswarmParams.from_options(self.config.options)
+        self._frontier = FrontierPlanner(self.config)
 
-    def plan(self, ctx: DecisionContext, token: Token, p: BinswarmParams) -> list[list[int]]:
-        if PLAN_KEY not in token.extra:
-            prev = ctx.memory.get(PLAN_KEY) if p.persist else None
-            routes = make_plan(~ctx.belief.searched, ctx.positions, p, prev)
-            token.extra[PLAN_KEY] = routes
-        routes = [list(map(int, rt)) for rt in token.extra[PLAN_KEY]]
-        ctx.memory[PLAN_KEY] = [list(rt) for rt in routes]
-        return routes
+    def _routing(self, ctx: DecisionContext) -> bool:
+        return ctx.belief.searched.size <= self.params.max_cells
+
+    def begin_step(self, token: Token, ctx: DecisionContext) -> None:
+        """The first robot of the order re-plans on re-planning steps and hands the plan down."""
+        if not self._routing(ctx):
+            return
+        mem = ctx.memory.get(MEMORY_KEY)
+        if mem is None or ctx.step % self.params.replan_every == 0:
+            plan = make_plan(ctx, None if mem is None else mem["plan"], self.params)
+            token.extra[PLAN_KEY] = plan.to_msg()
+
+    def _adopt(self, ctx: DecisionContext, token: Token, size: int) -> dict[str, Any]:
+        mem = ctx.memory.get(MEMORY_KEY)
+        sent = token.extra.get(PLAN_KEY)
+        if sent is not None:
+            plan = RoutePlan.from_msg(sent, len(ctx.positions), size)
+            if plan is not None and (mem is None or plan.step != mem["plan"].step):
+                mem = {"plan": plan, "next": 0}
+        if mem is None:  # no plan received and none kept (e.g. a restarted robot): plan alone
+            mem = {"plan": make_plan(ctx, None, self.params), "next": 0}
+        ctx.memory[MEMORY_KEY] = mem
+        return mem
 
     def decide(self, ctx: DecisionContext, token: Token, legal: np.ndarray) -> Decision:
-        p = self.params
-        routes = self.plan(ctx, token, p)
         if not legal.any():
             return Decision(None)
+        if not self._routing(ctx):
+            return self._frontier.decide(ctx, token, legal)
         b = ctx.belief
-        h, w = b.shape
-        claims: list[int] = token.extra.setdefault(CLAIM_KEY, [])
-        unsearched = ~b.searched
-        if claims:
-            unsearched = unsearched.copy()
-            unsearched.ravel()[np.asarray(claims, np.int64)] = False
-        # per-cell weights from the block routes
-        B = p.block
-        nbc = -(-w // B)
-        bw = np.full(-(-h // B) * nbc, p.w_other)
-        rt = routes[ctx.robot] if ctx.robot < len(routes) else []
-        if rt:
-            bw[rt] = p.w_own
-            if len(rt) > 1:
-                bw[rt[1]] = p.w_second
-            bw[rt[0]] = p.w_first
-        weight = bw[(np.arange(h)[:, None] // B) * nbc + (np.arange(w)[None, :] // B)]
-        hd = self.lookahead(ctx, unsearched, weight, legal, p, claims)
-        if hd is not None:
-            return hd
-        hd = self.goto(ctx, unsearched, np.where(weight >= p.w_own, weight, 0.0), legal, p, p.goto_beta)
-        if hd is not None:
-            return Decision(hd)
-        hd = self.goto(ctx, unsearched, np.ones((h, w)), legal, p, p.beta)
-        if hd is not None:
-            return Decision(hd)
-        options = np.flatnonzero(legal)
-        return Decision(int(ctx.rng(Purpose.PLANNER).choice(options)))
-
-    def lookahead(self, ctx, unsearched, weight, legal, p, claims):
-        b = ctx.belief
-        h, w = b.shape
-        T = table(p.horizon, p.max_turn)
-        R = T.R
-        U = patch(unsearched, ctx.cell, R + 1, False).astype(np.int16)
-        nU = U[:-2, 1:-1] + U[2:, 1:-1] + U[1:-1, :-2] + U[1:-1, 2:]
-        Uc = U[1:-1, 1:-1]
-        a = (2 * nU - 4) * Uc
-        Uf = np.append(Uc.ravel(), 0).astype(np.float64)
-        af = np.append(a.ravel(), 0).astype(np.float64)
-        Wf = np.append(patch(weight, ctx.cell, R, 0.0).ravel(), 0.0) * Uf
-        blocked = patch(b.obstacle, ctx.cell, R, True).ravel()
-        disc = p.gamma ** np.arange(T.L)
-        gain_t = Wf[T.new].sum(axis=2)
-        gain = gain_t @ disc
-        raw = (Wf >= p.w_own - 1e-12)[T.new].sum(axis=(1, 2)) * 0 + ((Wf >= p.w_own * 1.0 - 1e-12) & (Uf > 0))[T.new].sum(axis=(1, 2))
-        A = af[T.union].sum(axis=1)
-        E = (Uf[T.pairs[:, :, 0]] * Uf[T.pairs[:, :, 1]]).sum(axis=1)
-        score = gain - p.lam * (A - 2 * E)
-        bad = blocked[T.pos].any(axis=1) | ~legal[T.first]
-        score = np.where(bad, -np.inf, score)
-        raw = np.where(bad, -1, raw)
-        if raw.max() <= 0:
-            return None
-        best = np.flatnonzero(score >= score.max() - 1e-9)
-        s = int(best[0]) if len(best) == 1 else int(ctx.rng(Purpose.PLANNER).choice(best))
-        r, c = ctx.cell
-        u = T.union[s]
-        u = u[u < T.side * T.side]
-        ur, uc = np.divmod(u, T.side)
-        ur = ur - R + r
-        uc = uc - R + c
-        ok = (ur >= 0) & (ur < h) & (uc >= 0) & (uc < w)
-        claims.extend((ur[ok] * w + uc[ok]).tolist())
-        path = tuple((r + int(dr), c + int(dc)) for dr, dc in T.offsets[s])
-        return Decision(int(T.first[s]), path)
-
-    def goto(self, ctx, unsearched, weight, legal, p, beta):
-        b = ctx.belief
-        h, w = b.shape
-        grid = padded_grid(~unsearched, b.obstacle, True)
-        wu = np.zeros((h + 4, w + 4))
-        wu[2:-2, 2:-2] = weight * unsearched
-        ws = sum(wu[1 + dr:h + 3 + dr, 1 + dc:w + 3 + dc] for dr in (-1, 0, 1) for dc in (-1, 0, 1)).ravel()
-        wmax = float(weight.max())
+        grid = padded_grid(b.searched, b.obstacle, True)
+        mem = self._adopt(ctx, token, grid.passable.size)
         here = grid.flat(ctx.cell)
-        search = Search.empty(grid.passable.size)
-        best, pick = -np.inf, None
-        for dist, layer in wavefront(grid, here, search):
-            if dist == 0:
-                continue
-            if pick is not None and wmax - beta * dist < best:
-                break
-            g = ws[layer]
-            k = int(np.argmax(g))
-            if g[k] <= 1e-12:
-                continue
-            sc = g[k] / 9.0 - beta * dist
-            if sc > best + 1e-9:
-                best, pick = sc, int(layer[k])
-        if pick is None:
-            return None
-        opts = np.flatnonzero((int(search.first[pick]) >> np.arange(8)) & 1)
-        opts = opts[legal[opts]]
-        if not opts.size:
-            return None
-        g = ws[here + grid.moves[opts]]
-        bestm = opts[g >= g.max() - 1e-12]
-        return int(bestm[0]) if len(bestm) == 1 else int(ctx.rng(Purpose.TIE).choice(bestm))
+        search = _reach(grid, here)
+        target, mem["next"] = target_of(mem["plan"], ctx.robot, mem["next"], grid, search, ctx.step,
+                                        self.params.help)
+        if target is None:  # nothing left to sense: keep moving (the lowest legal heading)
+            return Decision(int(np.flatnonzero(legal)[0]))
+        goal = Goal(target, int(search.dist[target]), 0.0)
+        heading = first_move(grid, here, goal, search, legal, lambda: ctx.rng(Purpose.TIE))
+        path = route(grid, goal, search, heading) if goal.distance <= MAX_PATH else ()
+        return Decision(heading, path or (Decision(heading).next_cell(ctx.cell),))

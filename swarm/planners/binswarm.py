@@ -91,6 +91,7 @@ class BinswarmParams:
     """Knobs; override with ``PlannerConfig(options={"binswarm": {...}})``."""
 
     replan_every: int = 5  # repair the routes every this many steps
+    budget_replan_every: int = 1  # ... and this often while the budget is too short for them
     fresh_every: int = 20  # and let a plan from scratch compete every this many (0: never)
     search_work: int = 100_000  # local-search work cap per plan (candidate positions looked at)
     viewpoints: str = "greedy,lanes"  # viewpoint sets of a fresh plan
@@ -106,8 +107,9 @@ class BinswarmParams:
         if unknown:
             raise ValueError(f"binswarm: unknown option(s) {', '.join(sorted(unknown))}")
         params = cls(**given)
-        if params.replan_every < 1 or params.fresh_every < 0 or params.search_work < 0:
-            raise ValueError("binswarm: replan_every must be >= 1, fresh_every and search_work >= 0")
+        if min(params.replan_every, params.budget_replan_every) < 1 or min(params.fresh_every, params.search_work) < 0:
+            raise ValueError("binswarm: replan_every and budget_replan_every must be >= 1, "
+                             "fresh_every and search_work >= 0")
         for v in params.viewpoint_sets:
             if v not in ("greedy", "lanes"):
                 raise ValueError(f"binswarm: unknown viewpoint set {v!r} (greedy, lanes)")
@@ -129,9 +131,11 @@ class RoutePlan:
     step: int
     routes: tuple[tuple[int, ...], ...]
     eta: tuple[tuple[int, ...], ...]
+    tight: bool = False  # made in budget mode (the routes would not all fit in the remaining budget)
 
     def to_msg(self) -> dict[str, Any]:
-        return {"step": self.step, "routes": [list(r) for r in self.routes], "eta": [list(e) for e in self.eta]}
+        return {"step": self.step, "routes": [list(r) for r in self.routes], "eta": [list(e) for e in self.eta],
+                "tight": self.tight}
 
     @classmethod
     def from_msg(cls, msg: Any, robots: int, size: int) -> "RoutePlan | None":
@@ -140,13 +144,14 @@ class RoutePlan:
             step = int(msg["step"])
             routes = tuple(tuple(int(v) for v in r) for r in msg["routes"])
             eta = tuple(tuple(int(t) for t in e) for e in msg["eta"])
-        except (KeyError, TypeError, ValueError):
+            tight = bool(msg.get("tight", False))
+        except (KeyError, TypeError, ValueError, AttributeError):
             return None
         if len(routes) != robots or len(eta) != robots or any(len(r) != len(e) for r, e in zip(routes, eta)):
             return None
         if any(not 0 <= v < size for r in routes for v in r):
             return None
-        return cls(step, routes, eta)
+        return cls(step, routes, eta, tight)
 
 
 def _geometry(ctx: DecisionContext) -> Geometry:
@@ -154,20 +159,36 @@ def _geometry(ctx: DecisionContext) -> Geometry:
     return Geometry(ctx.belief.obstacle, ctx.positions, ctx.belief.searched)
 
 
-def _solve(geo: Geometry, routes: list[list[int]] | None, extra: list[int], work: int,
-           help_others: bool) -> Plan:
+@dataclass
+class Fields:
+    """Breadth-first distance fields from the robots (rows 0..N-1) and from viewpoints, computed
+    once per re-plan for every candidate's viewpoints together."""
+
+    sources: np.ndarray
+    dist: np.ndarray
+    row_of: dict[int, int]
+
+    @classmethod
+    def of(cls, geo: Geometry, viewpoints: set[int]) -> "Fields":
+        on_start = set(geo.starts.tolist())
+        sources = np.concatenate([geo.starts, np.array(sorted(viewpoints - on_start), dtype=np.int64)])
+        return cls(sources, distance_fields(geo, sources), {int(v): i for i, v in enumerate(sources.tolist())})
+
+
+def _solve(geo: Geometry, fields_: Fields, routes: list[list[int]] | None, extra: list[int],
+           params: BinswarmParams) -> Plan:
     """Routes over the viewpoints of ``routes`` plus ``extra`` with local search; ``routes`` None:
     built from scratch (one tour cut into arcs), else warm-started from them, each extra viewpoint
     inserted where it makes its route the shortest."""
     n = len(geo.starts)
     on_start = set(geo.starts.tolist())
     base = [[v for v in r if v not in on_start] for r in routes] if routes is not None else [[] for _ in range(n)]
-    vs = sorted({v for r in base for v in r} | set(extra) - on_start)
-    sources = np.concatenate([geo.starts, np.array(vs, dtype=np.int64)])  # route-search node k = sources[k]
-    dist = distance_fields(geo, sources)
-    M = dist[:, sources].astype(np.int64)
-    node_of = {int(v): k for k, v in enumerate(sources.tolist())}
-    search = RouteSearch(M, n, work)
+    nodes = np.concatenate([geo.starts, np.array(sorted({v for r in base for v in r} | set(extra) - on_start),
+                                                 dtype=np.int64)])  # route-search node k = nodes[k]
+    rows = np.array([fields_.row_of[int(v)] for v in nodes], dtype=np.int64)
+    M = fields_.dist[rows][:, nodes].astype(np.int64)
+    node_of = {int(v): k for k, v in enumerate(nodes.tolist())}
+    search = RouteSearch(M, n, params.search_work)
     if routes is None:
         solved = search.solve()
     else:
@@ -175,7 +196,7 @@ def _solve(geo: Geometry, routes: list[list[int]] | None, extra: list[int], work
         lengths = [search.length(i, s) for i, s in enumerate(seqs)]
         placed = {k for s in seqs for k in s}
         for v in extra:
-            k = node_of.get(v)
+            k = node_of[v] if v in node_of else None
             if k is None or k < n or k in placed:
                 continue
             best = None
@@ -191,25 +212,33 @@ def _solve(geo: Geometry, routes: list[list[int]] | None, extra: list[int], work
             lengths[i] += add
             placed.add(k)
         solved = search.solve(seqs)
-    return Plan(geo, [[int(sources[k]) for k in r] for r in solved], dist, sources, help_others)
+    return Plan(geo, [[int(nodes[k]) for k in r] for r in solved], fields_.dist, fields_.sources, params.help)
 
 
-def repair(geo: Geometry, routes: list[list[int]], params: BinswarmParams) -> Plan:
-    """The routes kept where they still make sense, completed to cover every cell left, improved."""
+def repair_viewpoints(geo: Geometry, routes: list[list[int]]) -> tuple[list[list[int]], list[int]]:
+    """(the routes' viewpoints that still sense something to cover and are reachable, the new
+    viewpoints (greedy cover) for the cells none of those covers)."""
     window = geo.window
     kept = [[v for v in r if geo.passable[v] and geo.need[v + window].any()] for r in routes]
     covered = np.zeros(geo.size, bool)
     for r in kept:
         for v in r:
             covered[v + window] = True
-    extra = greedy_complete(geo, [], geo.need & ~covered)
-    return _solve(geo, kept, extra, params.search_work, params.help)
+    return kept, greedy_complete(geo, [], geo.need & ~covered)
 
 
-def fresh(geo: Geometry, params: BinswarmParams) -> list[Plan]:
-    """Plans from scratch, one per viewpoint set."""
-    return [_solve(geo, None, vs, params.search_work, params.help)
-            for _, vs in viewpoint_sets(geo, params.viewpoint_sets)]
+def candidates(geo: Geometry, previous: list[list[int]] | None, with_fresh: bool,
+               params: BinswarmParams) -> list[Plan]:
+    """The repaired plan (if there is a previous one) and, with ``with_fresh`` or without a
+    previous plan, one plan from scratch per viewpoint set, over one set of distance fields."""
+    repaired = None if previous is None else repair_viewpoints(geo, previous)
+    sets = [vs for _, vs in viewpoint_sets(geo, params.viewpoint_sets)] if with_fresh or previous is None else []
+    wanted: set[int] = {v for vs in sets for v in vs}
+    if repaired is not None:
+        wanted |= {v for r in repaired[0] for v in r} | set(repaired[1])
+    fields_ = Fields.of(geo, wanted)
+    out = [] if repaired is None else [_solve(geo, fields_, repaired[0], repaired[1], params)]
+    return out + [_solve(geo, fields_, None, vs, params) for vs in sets]
 
 
 def _rehearsal(plan: Plan, ctx: DecisionContext, searched: np.ndarray, limit: int) -> Rehearsal:
@@ -228,23 +257,38 @@ def make_plan(ctx: DecisionContext, previous: RoutePlan | None, params: Binswarm
     geo = _geometry(ctx)
     searched = geo.pad(ctx.belief.searched)
     cap = REHEARSAL_CAP * (geo.h + geo.w)
-    if previous is None:
-        candidates = fresh(geo, params)
-    else:
-        candidates = [repair(geo, [list(r) for r in previous.routes], params)]
-        if params.fresh_every and ctx.step % params.fresh_every == 0:
-            candidates += fresh(geo, params)
-    rehearsed = [(p, _rehearsal(p, ctx, searched, cap)) for p in candidates]
-    plan, rh = min(rehearsed, key=lambda pr: _finish(pr[1]))  # the first (repaired) wins ties
+    previous_routes = None if previous is None else [list(r) for r in previous.routes]
     left = None if ctx.budget is None else ctx.budget - ctx.step
-    if params.budget_aware and left is not None and left > 0 and (rh.makespan is None or rh.makespan > left):
-        options = [(rh.covered_by(left), 0, plan)]
-        for j, slack in enumerate(TRIM_SLACK):
-            trimmed = Plan(geo, trim_to_budget(plan, left + round(left * slack)), plan.dist, plan.sources,
-                           params.help)
-            options.append((_rehearsal(trimmed, ctx, searched, left).covered_by(left), -j - 1, trimmed))
-        plan = max(options, key=lambda o: o[:2])[2]
-    return RoutePlan(ctx.step, tuple(tuple(r) for r in plan.routes), tuple(tuple(e) for e in _etas(plan, ctx.step)))
+    with_fresh = bool(params.fresh_every) and ctx.step % params.fresh_every == 0
+    plans = candidates(geo, previous_routes, with_fresh, params)
+    tight = params.budget_aware and left is not None and left > 0 and _longest(plans[0]) > left
+    if tight and not with_fresh and previous is not None:  # a short budget: every re-plan weighs fresh plans too
+        plans = candidates(geo, previous_routes, True, params)
+    if len(plans) == 1 and not tight:
+        return _route_plan(plans[0], ctx.step, False)  # nothing to choose: no rehearsal needed
+    if len(plans) > 2 and not tight:  # the repaired plan against the fresh one with the shortest longest route
+        plans = [plans[0], min(plans[1:], key=_longest)] if previous is not None else plans
+    rehearsed = [(p, _rehearsal(p, ctx, searched, cap)) for p in plans]
+    plan, rh = min(rehearsed, key=lambda pr: _finish(pr[1]))  # the first (repaired) wins ties
+    if tight and (rh.makespan is None or rh.makespan > left):
+        # the most cells by the budget: every candidate as it is and trimmed to a little above it
+        options = []
+        for k, (p, prh) in enumerate(rehearsed):
+            options.append((prh.covered_by(left), 0, -k, p))
+            for j, slack in enumerate(TRIM_SLACK):
+                trimmed = Plan(geo, trim_to_budget(p, left + round(left * slack)), p.dist, p.sources, params.help)
+                options.append((_rehearsal(trimmed, ctx, searched, left).covered_by(left), -j - 1, -k, trimmed))
+        plan = max(options, key=lambda o: o[:3])[3]
+    return _route_plan(plan, ctx.step, tight)
+
+
+def _longest(plan: Plan) -> int:
+    """The longest planned route, in moves."""
+    return max((e[-1] for e in _etas(plan, 0) if e), default=0)
+
+
+def _route_plan(plan: Plan, step: int, tight: bool) -> RoutePlan:
+    return RoutePlan(step, tuple(tuple(r) for r in plan.routes), tuple(tuple(e) for e in _etas(plan, step)), tight)
 
 
 def _etas(plan: Plan, step: int) -> list[list[int]]:
@@ -263,24 +307,45 @@ def _etas(plan: Plan, step: int) -> list[list[int]]:
 # --------------------------------------------------------------------------- moving (pure)
 
 
-def _reach(grid: PaddedGrid, here: int) -> Search:
-    search = Search.empty(grid.passable.size)
-    for _ in wavefront(grid, here, search):
-        pass
-    return search
+class LazySearch:
+    """The robot's breadth-first search, grown only as far as the questions asked of it need: the
+    next viewpoint is usually a few moves away, so most decisions touch a few dozen cells."""
+
+    def __init__(self, grid: PaddedGrid, here: int) -> None:
+        self.search = Search.empty(grid.passable.size)
+        self._layers = wavefront(grid, here, self.search)
+        self.done = False
+
+    def distance(self, cell: int) -> int:
+        """Moves to ``cell`` (-1: unreachable)."""
+        while self.search.dist[cell] < 0 and not self.done:
+            self.complete_layer()
+        return int(self.search.dist[cell])
+
+    def complete_layer(self) -> None:
+        try:
+            next(self._layers)
+        except StopIteration:
+            self.done = True
+
+    def everything(self) -> Search:
+        while not self.done:
+            self.complete_layer()
+        return self.search
 
 
-def target_of(plan: RoutePlan, robot: int, nxt: int, grid: PaddedGrid, search: Search, now: int,
+def target_of(plan: RoutePlan, robot: int, nxt: int, grid: PaddedGrid, reach: LazySearch, now: int,
               help_others: bool) -> tuple[int | None, int]:
     """(the cell to head for, the route position to keep): the next viewpoint of its route that
     still senses something and is reachable; when the route is done, another robot's such
     viewpoint it would reach furthest ahead of that robot's planned arrival (ties: nearer, then
     the lower index); failing that, the nearest reachable cell that senses something."""
     route_ = plan.routes[robot]
-    while nxt < len(route_) and not (grid.sensed[route_[nxt]] > 0 and search.dist[route_[nxt]] > 0):
+    while nxt < len(route_) and not (grid.sensed[route_[nxt]] > 0 and reach.distance(route_[nxt]) > 0):
         nxt += 1
     if nxt < len(route_):
         return route_[nxt], nxt
+    search = reach.everything()
     if help_others:
         best = None
         for j, (r, eta) in enumerate(zip(plan.routes, plan.eta)):
@@ -319,7 +384,8 @@ class BinswarmPlanner(Planner):
         if not self._routing(ctx):
             return
         mem = ctx.memory.get(MEMORY_KEY)
-        if mem is None or ctx.step % self.params.replan_every == 0:
+        every = self.params.budget_replan_every if mem is not None and mem["plan"].tight else self.params.replan_every
+        if mem is None or ctx.step % every == 0:
             plan = make_plan(ctx, None if mem is None else mem["plan"], self.params)
             token.extra[PLAN_KEY] = plan.to_msg()
 
@@ -344,9 +410,10 @@ class BinswarmPlanner(Planner):
         grid = padded_grid(b.searched, b.obstacle, True)
         mem = self._adopt(ctx, token, grid.passable.size)
         here = grid.flat(ctx.cell)
-        search = _reach(grid, here)
-        target, mem["next"] = target_of(mem["plan"], ctx.robot, mem["next"], grid, search, ctx.step,
+        reach = LazySearch(grid, here)
+        target, mem["next"] = target_of(mem["plan"], ctx.robot, mem["next"], grid, reach, ctx.step,
                                         self.params.help)
+        search = reach.search
         if target is None:  # nothing left to sense: keep moving (the lowest legal heading)
             return Decision(int(np.flatnonzero(legal)[0]))
         goal = Goal(target, int(search.dist[target]), 0.0)

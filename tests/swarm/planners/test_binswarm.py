@@ -1,0 +1,148 @@
+"""Behaviour of the project's own `binswarm` planner (the generic contract -- legality,
+determinism, no collisions -- is checked by the shared contract suite; `swarm launch` equal to
+`swarm sim` by tests/swarm/test_supervisor.py)."""
+
+from __future__ import annotations
+
+import msgpack
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from swarm.belief import Belief
+from swarm.cooperation import Token
+from swarm.metrics import steps_to
+from swarm.planners import DecisionContext, PlannerConfig, make_planner, take_turn
+from swarm.planners.binswarm import (MEMORY_KEY, PLAN_KEY, BinswarmParams, LazySearch, RoutePlan,
+                                     repair_viewpoints)
+from swarm.planners.frontier import Search, padded_grid, wavefront
+from swarm.routing import Geometry
+from swarm.scenario import build_scenario
+from swarm.sim import RobotState, decide_step, simulate
+
+# (map, robots, seed, the paper-like step limit): small, fixed instances
+REGRESSION = [("random:20x20:seed=1001", 4, 1, 45), ("random:20x20:seed=1002", 4, 2, 45),
+              ("random:20x20:seed=1005", 4, 5, 45), ("random:24x24:seed=12", 3, 1, 70),
+              ("random:30x20:seed=4", 4, 3, 70), ("random:16x16:seed=8", 2, 0, 45)]
+
+
+def run(spec: str, robots: int, seed: int, steps: int, algorithm: str = "binswarm", **options):
+    scenario = build_scenario(spec, robots=robots, seed=seed, steps=steps)
+    config = PlannerConfig(options={"binswarm": options} if options else {})
+    return simulate(scenario, algorithm, config).result
+
+
+@pytest.mark.parametrize("spec,robots,seed,limit", REGRESSION)
+def test_ahead_of_frontier(spec, robots, seed, limit):
+    """The issue's promise on a handful of fixed instances: all cells searched sooner than the
+    coordinated frontier baseline, and at least as much covered at the step limit."""
+    mine, theirs = run(spec, robots, seed, 3 * limit), run(spec, robots, seed, 3 * limit, "frontier")
+    s_mine, s_theirs = steps_to(mine.coverage, 1.0), steps_to(theirs.coverage, 1.0)
+    assert s_mine is not None
+    assert s_theirs is None or s_mine < s_theirs
+    assert mine.coverage[limit] >= theirs.coverage[limit]
+
+
+def test_budget_mode_covers_more_by_a_short_budget():
+    """Two robots, 45 steps on 20x20: too short for everything, so the routes are trimmed to what
+    pays most by the limit (Table III, N = 2)."""
+    specs = [(f"random:20x20:seed={1000 + i}", i) for i in range(3)]
+    aware = [run(s, 2, i, 45).coverage[-1] for s, i in specs]
+    blind = [run(s, 2, i, 45, budget_aware=False).coverage[-1] for s, i in specs]
+    assert sum(aware) > sum(blind)
+
+
+def test_later_robots_follow_the_plan_in_the_token():
+    scenario = build_scenario("random:20x20:seed=3", robots=3, seed=0, steps=45)
+    planner = make_planner("binswarm")
+    robots = [RobotState(i, Belief.empty(scenario.grid.obstacles.shape)) for i in range(3)]
+    for state in robots:  # every robot has sensed its start window
+        for r, c in scenario.starts:
+            state.belief.searched[max(r - 1, 0):r + 2, max(c - 1, 0):c + 2] = True
+    token, _ = decide_step(planner, robots, np.asarray(scenario.starts), 0, 0, budget=45)
+    sent = RoutePlan.from_msg(token.extra[PLAN_KEY], 3, (20 + 2) * (20 + 2))
+    assert sent is not None and sent.step == 0
+    assert all(state.memory[MEMORY_KEY]["plan"] == sent for state in robots)
+    msgpack.packb(token.extra)  # what travels on the bus
+
+
+def test_route_plan_round_trip_and_garbage():
+    plan = RoutePlan(4, ((30, 31), (50,)), ((5, 6), (7,)), True)
+    assert RoutePlan.from_msg(msgpack.unpackb(msgpack.packb(plan.to_msg())), 2, 100) == plan
+    bad = [None, 7, {}, {"step": 1}, {"step": "x", "routes": [], "eta": []},
+           {"step": 1, "routes": [[1]], "eta": [[1]]},  # one route for two robots
+           {"step": 1, "routes": [[1], [2]], "eta": [[1], []]},  # eta does not match
+           {"step": 1, "routes": [[1], [500]], "eta": [[1], [2]]},  # off the map
+           {"step": 1, "routes": [["a"], [2]], "eta": [[1], [2]]}]
+    assert all(RoutePlan.from_msg(m, 2, 100) is None for m in bad)
+
+
+def _context(robot: int, memory: dict, step: int = 1) -> tuple[DecisionContext, Token]:
+    b = Belief.empty((12, 12))
+    b.searched[:4, :4] = True
+    positions = np.array([[1, 1], [2, 2]])
+    return DecisionContext(robot, step, 0, positions, b, None, memory, 30), Token(step, [robot, 1 - robot])
+
+
+def test_garbage_plan_in_a_token_is_ignored():
+    """A malformed plan (a bug or a forged token) must not crash a robot: it plans alone."""
+    planner = make_planner("binswarm")
+    ctx, token = _context(1, {})
+    token.decided[0] = (2, 3)  # robot 0 went first, so this robot does not re-plan itself
+    token.extra[PLAN_KEY] = {"step": 1, "routes": [[10 ** 9]], "eta": [[0]]}
+    decision = take_turn(planner, ctx, token)
+    assert decision.heading is not None
+    assert ctx.memory[MEMORY_KEY]["plan"].step == 1  # its own plan of this step
+
+
+def test_params_are_checked():
+    with pytest.raises(ValueError, match="unknown option"):
+        BinswarmParams.from_options({"binswarm": {"nope": 1}})
+    with pytest.raises(ValueError, match="replan_every"):
+        BinswarmParams.from_options({"binswarm": {"replan_every": 0}})
+    with pytest.raises(ValueError, match="viewpoint set"):
+        BinswarmParams.from_options({"binswarm": {"viewpoints": "spiral"}})
+
+
+def test_large_maps_fall_back_to_frontier_decisions():
+    a = run("random:20x20:seed=2", 3, 1, 30, max_cells=100)
+    scenario = build_scenario("random:20x20:seed=2", robots=3, seed=1, steps=30)
+    b = simulate(scenario, "frontier").result
+    assert a.paths == b.paths
+
+
+def test_repair_keeps_every_cell_covered():
+    """After repair every cell still to cover lies in the window of some viewpoint, and no
+    viewpoint is an obstacle or senses nothing."""
+    rng = np.random.default_rng(5)
+    obstacles = rng.random((15, 15)) < 0.15
+    searched = np.zeros((15, 15), bool)
+    searched[:6] = True
+    obstacles[0, 0] = obstacles[14, 14] = False
+    geo = Geometry(obstacles & searched, np.array([[0, 0], [14, 14]]), searched)
+    old = [[geo.flat((r, c)) for r in range(1, 15, 3) for c in (1, 7)], [geo.flat((3, 3)), geo.flat((12, 12))]]
+    kept, extra = repair_viewpoints(geo, old)
+    covered = np.zeros(geo.size, bool)
+    for v in [v for r in kept for v in r] + extra:
+        assert geo.passable[v] and geo.need[v + geo.window].any()
+        covered[v + geo.window] = True
+    assert not (geo.need & ~covered).any()
+
+
+@settings(max_examples=30, deadline=None)
+@given(st.integers(0, 10 ** 6), st.integers(3, 14), st.integers(3, 14))
+def test_lazy_search_agrees_with_the_full_search(seed, h, w):
+    rng = np.random.default_rng(seed)
+    searched = rng.random((h, w)) < 0.5
+    obstacle = (rng.random((h, w)) < 0.25) & searched
+    obstacle[0, 0] = False
+    grid = padded_grid(searched, obstacle, True)
+    full = Search.empty(grid.passable.size)
+    for _ in wavefront(grid, grid.flat((0, 0)), full):
+        pass
+    lazy = LazySearch(grid, grid.flat((0, 0)))
+    for cell in rng.permutation(grid.passable.size)[:20]:
+        assert lazy.distance(int(cell)) == full.dist[cell]
+        if full.dist[cell] >= 0:
+            assert lazy.search.first[cell] == full.first[cell]

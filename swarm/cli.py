@@ -62,6 +62,9 @@ def add_algorithm_arguments(p: argparse.ArgumentParser) -> None:
     a.add_argument("--bin-substeps", type=int, default=b.substeps, metavar="N", help=f"sub-steps per robot step (default {b.substeps})")
     a.add_argument("--bin-scheme", choices=("exact", "euler"), default=b.scheme,
                    help="exact: solution of eq. (4) with frozen neighbour input (stays in [-D,B]); euler: forward Euler")
+    a.add_argument("--set", action="append", default=[], metavar="PLANNER.KEY=VALUE", dest="planner_options",
+                   help="a planner's knob, repeatable, e.g. binswarm.replan_every=10 or frontier.beta=0.3 "
+                        "(the fields of each planner's Params dataclass in swarm/planners/)")
 
 
 def planner_config(args: argparse.Namespace):
@@ -74,7 +77,42 @@ def planner_config(args: argparse.Namespace):
         dmpc = DmpcParams(horizon=args.horizon, beta1=args.beta1, beta2=args.beta2, q_max=bin_params.B)
     except ValueError as e:
         raise UsageError(str(e)) from None
-    return PlannerConfig(bin=bin_params, dmpc=dmpc)
+    config = PlannerConfig(bin=bin_params, dmpc=dmpc, options=planner_options(getattr(args, "planner_options", [])))
+    for name in config.options:
+        check_planner_options(name, config)
+    return config
+
+
+def planner_options(items: list[str]) -> dict[str, dict]:
+    """``--set PLANNER.KEY=VALUE`` items as PlannerConfig.options; a VALUE is read as JSON when it
+    parses (10, 0.3, true, "text"), else taken as text."""
+    from swarm.planners import REGISTRY
+
+    out: dict[str, dict] = {}
+    for item in items:
+        name, _, rest = item.partition(".")
+        key, eq, text = rest.partition("=")
+        if not (name and key and eq):
+            raise UsageError(f"--set {item!r}: expected PLANNER.KEY=VALUE, e.g. binswarm.replan_every=10")
+        if name not in REGISTRY:
+            raise UsageError(f"--set {item!r}: unknown planner {name!r}: choose one of {', '.join(REGISTRY)}")
+        try:
+            value = json.loads(text)
+        except ValueError:
+            value = text
+        out.setdefault(name, {})[key] = value
+    return out
+
+
+def check_planner_options(name: str, config) -> None:
+    """Build the planner once so a bad knob is a one-line error before anything runs."""
+    from swarm.planners import make_planner
+
+    try:
+        planner = make_planner(name, config)
+        getattr(planner, "params", None)  # planners that read their knobs lazily
+    except (ValueError, TypeError) as e:
+        raise UsageError(f"--set: {e}") from None
 
 
 def scenario_from(args: argparse.Namespace):

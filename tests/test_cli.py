@@ -22,6 +22,11 @@ BAD = {
     "robots vs starts": (["--robots", "3", "--starts", "1,1;2,2"], "--starts"),
     "not a number": (["--robots", "four"], "invalid int"),
     "bad horizon": (["--horizon", "0"], "horizon"),
+    "unknown planner knob": (["--algorithm", "binswarm", "--set", "binswarm.nope=1"], "nope"),
+    "knob of the wrong type": (["--algorithm", "frontier", "--set", "frontier.beta=much"], "expected float"),
+    "knob out of range": (["--algorithm", "binswarm", "--set", "binswarm.replan_every=0"], "replan_every"),
+    "knob of no planner": (["--set", "magic.x=1"], "unknown planner"),
+    "knob without value": (["--set", "binswarm.replan_every"], "PLANNER.KEY=VALUE"),
 }
 
 
@@ -76,3 +81,14 @@ def test_public_map_runs(capsys):
     if not maps_dir.exists():
         pytest.skip("shared maps not present")
     assert main(["sim", "--no-files", "--map", str(maps_dir / "room-32-32-4.map"), "--steps", "20"]) == 0
+
+
+def test_set_reaches_the_planner(tmp_path, capsys):
+    """``--set`` changes the planner's knobs (here frontier's cost weight changes the paths)."""
+    docs = []
+    for extra in ([], ["--set", "frontier.beta=2.0"]):
+        out = tmp_path / f"run{len(docs)}.json"
+        assert main(["sim", "--algorithm", "frontier", "--map", "random:20x20:seed=3", "--json", str(out),
+                     "--no-files", *extra]) == 0
+        docs.append(json.loads(out.read_text()))
+    assert docs[0]["robots"] != docs[1]["robots"]

@@ -60,7 +60,7 @@ Persistent state lives only in ``ctx.memory``: ``v`` ([dr, dc]), ``pbest`` ([r, 
 
 from __future__ import annotations
 
-from dataclasses import dataclass, fields
+from dataclasses import dataclass
 from functools import lru_cache
 from typing import Any
 
@@ -69,7 +69,7 @@ import numpy as np
 from swarm.belief import Belief
 from swarm.cooperation import Cell, Token
 from swarm.geometry import DIRECTIONS, WINDOW
-from swarm.planners.base import Decision, DecisionContext, Planner
+from swarm.planners.base import Decision, DecisionContext, Planner, parse_options
 from swarm.rng import Purpose
 
 BESTS_KEY = "pso_bests"
@@ -100,11 +100,7 @@ class ArpsoParams:
 
     @classmethod
     def from_options(cls, options: dict[str, Any]) -> "ArpsoParams":
-        given = dict(options.get("arpso", {}))
-        unknown = set(given) - {f.name for f in fields(cls)}
-        if unknown:
-            raise ValueError(f"arpso: unknown option(s) {', '.join(sorted(unknown))}")
-        return cls(**given)
+        return parse_options(cls, "arpso", options)
 
 
 @lru_cache(maxsize=16)

@@ -108,6 +108,32 @@ def choose(values: np.ndarray, legal: np.ndarray, rng_factory) -> int | None:
     return int(best[0]) if len(best) == 1 else int(rng_factory().choice(best))
 
 
+def parse_options(cls: type, planner: str, options: dict[str, Any]) -> Any:
+    """``options[planner]`` as an instance of the frozen dataclass ``cls`` (a planner's Params):
+    unknown names and values of the wrong type are a ValueError naming them, since they come
+    from users (``--set``) and from the bus."""
+    from dataclasses import fields
+    from typing import get_type_hints
+
+    given = dict(options.get(planner, {}))
+    hints = get_type_hints(cls)
+    known = {f.name for f in fields(cls)}
+    unknown = set(given) - known
+    if unknown:
+        raise ValueError(f"{planner}: unknown option(s) {', '.join(sorted(unknown))} "
+                         f"(known: {', '.join(sorted(known))})")
+    for name, value in given.items():
+        kind = hints[name]
+        ok = (isinstance(value, bool) if kind is bool else
+              isinstance(value, (int, float)) and not isinstance(value, bool) if kind is float else
+              isinstance(value, int) and not isinstance(value, bool) if kind is int else isinstance(value, kind))
+        if not ok:
+            raise ValueError(f"{planner}.{name}: expected {kind.__name__}, got {value!r}")
+        if kind is float:
+            given[name] = float(value)
+    return cls(**given)
+
+
 def config_to_dict(config: PlannerConfig) -> dict[str, Any]:
     """A msgpack/JSON-friendly form (sent to robots, stored in recordings)."""
     from dataclasses import asdict

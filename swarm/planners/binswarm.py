@@ -32,15 +32,19 @@ What it adds
    routes are repaired: viewpoints already seen, or found to be obstacles or unreachable, are
    dropped; cells no remaining viewpoint covers get new viewpoints (greedy cover), inserted where
    they add least; local search then improves the routes starting from them. Planning from
-   scratch every step was tried: the robots then change their minds too often (on 20x20 with 4
-   robots, 41 median steps to 100 % against 40.5 with repair; 200 against 174 on one 40x40 map).
+   scratch every step was tried during development and was clearly worse: the robots change
+   their minds too often and leave half-swept regions behind.
    Every ``fresh_every`` steps a plan from scratch competes with the repaired one; each is
    *rehearsed* on the belief's map (unknown cells free) with the real order and legality rules,
    and the fresh one is kept only when it finishes sooner.
-3. **Budget awareness.** When the rehearsed plan would not finish within the run's remaining
-   step budget, routes are trimmed to the budget (dropping the viewpoints with the least gain per
-   move, :func:`swarm.routing.trim_to_budget`), each trim rehearsed up to the budget, and the one
-   covering the most cells by then is kept.
+3. **Budget awareness.** The run's step budget reaches the planner (``ctx.budget``). When the
+   longest planned route no longer fits in the steps left, the plan is made in *budget mode*:
+   the repaired plan and fresh ones compete, each as it is and trimmed to the steps left (and
+   10-30 % more, since viewpoints swept on the way shorten routes), dropping the viewpoints with
+   the least gain per move (:func:`swarm.routing.trim_to_budget`); every variant is rehearsed up
+   to the budget and the one covering the most cells by then wins. In budget mode the plan is
+   re-made every ``budget_replan_every`` steps (default: every step): with few steps left, what
+   a robot has just sensed changes which cells pay most.
 4. **Moving.** A robot skips viewpoints of its route that no longer sense anything and heads for
    the next: among the legal first moves of a shortest path (breadth-first over known-free and
    unknown cells, from its own search) it takes the one sensing the most unsearched cells, then
@@ -66,13 +70,13 @@ which stay in the milliseconds on 200x200 maps with 50 robots.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, fields
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 
 from swarm.cooperation import Token
-from swarm.planners.base import Decision, DecisionContext, Planner
+from swarm.planners.base import Decision, DecisionContext, Planner, parse_options
 from swarm.planners.frontier import (FrontierPlanner, Goal, PaddedGrid, Search, first_move,
                                      padded_grid, route, wavefront)
 from swarm.rng import Purpose
@@ -101,12 +105,7 @@ class BinswarmParams:
 
     @classmethod
     def from_options(cls, options: dict[str, Any]) -> "BinswarmParams":
-        given = dict(options.get("binswarm", {}))
-        known = {f.name for f in fields(cls)}
-        unknown = set(given) - known
-        if unknown:
-            raise ValueError(f"binswarm: unknown option(s) {', '.join(sorted(unknown))}")
-        params = cls(**given)
+        params = parse_options(cls, "binswarm", options)
         if min(params.replan_every, params.budget_replan_every) < 1 or min(params.fresh_every, params.search_work) < 0:
             raise ValueError("binswarm: replan_every and budget_replan_every must be >= 1, "
                              "fresh_every and search_work >= 0")

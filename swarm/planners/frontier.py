@@ -52,14 +52,14 @@ frontier of a 200x200 map, about 7 ms.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, fields
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 
 from swarm.cooperation import Cell, Token
 from swarm.geometry import DIRECTIONS
-from swarm.planners.base import Decision, DecisionContext, Planner
+from swarm.planners.base import Decision, DecisionContext, Planner, parse_options
 from swarm.rng import Purpose
 
 GOALS_KEY = "frontier_goals"
@@ -77,12 +77,7 @@ class FrontierParams:
 
     @classmethod
     def from_options(cls, options: dict[str, Any]) -> "FrontierParams":
-        given = dict(options.get("frontier", {}))
-        known = {f.name for f in fields(cls)}
-        unknown = set(given) - known
-        if unknown:
-            raise ValueError(f"frontier: unknown option(s) {', '.join(sorted(unknown))}")
-        return cls(**given)
+        return parse_options(cls, "frontier", options)
 
 
 @dataclass(frozen=True)

@@ -89,13 +89,13 @@ randomness is needed.
 from __future__ import annotations
 
 from collections import OrderedDict
-from dataclasses import dataclass, fields
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 
 from swarm.cooperation import Token
-from swarm.planners.base import Decision, DecisionContext, Planner
+from swarm.planners.base import Decision, DecisionContext, Planner, parse_options
 from swarm.routing import (INF, Geometry, Plan, Rehearsal, RouteSearch, distance_fields, rehearse,
                            trim_to_budget, viewpoint_sets)
 MEMORY_KEY = "oracle_next"  # index of the next viewpoint of the robot's route
@@ -114,12 +114,7 @@ class OracleParams:
 
     @classmethod
     def from_options(cls, options: dict[str, Any]) -> "OracleParams":
-        given = dict(options.get("oracle", {}))
-        known = {f.name for f in fields(cls)}
-        unknown = set(given) - known
-        if unknown:
-            raise ValueError(f"oracle: unknown option(s) {', '.join(sorted(unknown))}")
-        params = cls(**given)
+        params = parse_options(cls, "oracle", options)
         for v in params.viewpoint_sets:
             if v not in ("greedy", "lanes"):
                 raise ValueError(f"oracle: unknown viewpoint set {v!r} (greedy, lanes)")

@@ -43,8 +43,10 @@ What it adds
    10-30 % more, since viewpoints swept on the way shorten routes), dropping the viewpoints with
    the least gain per move (:func:`swarm.routing.trim_to_budget`); every variant is rehearsed up
    to the budget and the one covering the most cells by then wins. In budget mode the plan is
-   re-made every ``budget_replan_every`` steps (default: every step): with few steps left, what
-   a robot has just sensed changes which cells pay most.
+   re-made every ``budget_replan_every`` steps (default: every step on maps of at most
+   ``budget_cells`` cells, 900 = 30x30; on larger ones every ``replan_every``, since each such
+   re-plan rehearses some twenty variants): with few steps left, what a robot has just sensed
+   changes which cells pay most.
 4. **Moving.** A robot skips viewpoints of its route that no longer sense anything and heads for
    the next: among the legal first moves of a shortest path (breadth-first over known-free and
    unknown cells, from its own search) it takes the one sensing the most unsearched cells, then
@@ -63,8 +65,8 @@ none, re-plans on its own. Everything is deterministic, so `swarm launch` reprod
 
 Scale
 -----
-Routing needs a distance field per viewpoint: past ``max_cells`` map cells (default 6400,
-an 80x80 map) binswarm falls back to the ``frontier`` planner's decisions (coordinated frontier),
+Routing needs a distance field per viewpoint: past ``max_cells`` map cells (default 2500,
+a 50x50 map) binswarm falls back to the ``frontier`` planner's decisions (coordinated frontier),
 which stay in the milliseconds on 200x200 maps with 50 robots.
 """
 
@@ -95,13 +97,14 @@ class BinswarmParams:
     """Knobs; override with ``PlannerConfig(options={"binswarm": {...}})``."""
 
     replan_every: int = 5  # repair the routes every this many steps
-    budget_replan_every: int = 1  # ... and this often while the budget is too short for them
+    budget_replan_every: int = 1  # ... and this often while the budget is too short for them,
+    budget_cells: int = 900  # on maps of at most this many cells (larger ones: every replan_every)
     fresh_every: int = 20  # and let a plan from scratch compete every this many (0: never)
     search_work: int = 100_000  # local-search work cap per plan (candidate positions looked at)
     viewpoints: str = "greedy,lanes"  # viewpoint sets of a fresh plan
     budget_aware: bool = True  # trim the routes when the remaining budget is too short
     help: bool = True  # a robot with its route done helps the others
-    max_cells: int = 6400  # larger maps: coordinated-frontier decisions instead of routing
+    max_cells: int = 2500  # larger maps: coordinated-frontier decisions instead of routing
 
     @classmethod
     def from_options(cls, options: dict[str, Any]) -> "BinswarmParams":
@@ -383,7 +386,9 @@ class BinswarmPlanner(Planner):
         if not self._routing(ctx):
             return
         mem = ctx.memory.get(MEMORY_KEY)
-        every = self.params.budget_replan_every if mem is not None and mem["plan"].tight else self.params.replan_every
+        every = self.params.replan_every
+        if mem is not None and mem["plan"].tight and ctx.belief.searched.size <= self.params.budget_cells:
+            every = self.params.budget_replan_every
         if mem is None or ctx.step % every == 0:
             plan = make_plan(ctx, None if mem is None else mem["plan"], self.params)
             token.extra[PLAN_KEY] = plan.to_msg()

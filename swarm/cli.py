@@ -206,7 +206,7 @@ def cmd_launch(args: argparse.Namespace) -> int:
         faults = [parse_fault(f, scenario.robots) for f in args.fault or []]
     except FaultSpecError as e:
         raise UsageError(str(e)) from None
-    if args.deadline <= 0:
+    if args.deadline is not None and args.deadline <= 0:
         raise UsageError(f"--deadline must be > 0, got {args.deadline}")
     run_id = check_run_id(args.run) if args.run else new_run_id()
     record = None if args.no_record else (args.record or f"recordings/{run_id}.mcap")
@@ -361,9 +361,10 @@ def build_parser() -> Parser:
     p.add_argument("--external-robots", action="store_true",
                    help="start no robots: wait for `swarm robot --connect ... --run RUN --id K` from anywhere")
     p.add_argument("--run", default=None, metavar="RUN", help="run id (default: time + random suffix)")
-    p.add_argument("--deadline", type=float, default=1.0, metavar="S",
-                   help="per-step deadline in seconds (default 1): a robot that misses it stays for that step, and "
-                        "a quarter of it is how long a robot waits for a silent peer before going around it")
+    p.add_argument("--deadline", type=float, default=None, metavar="S",
+                   help="per-step deadline in seconds (default 1; 5 for binswarm, whose re-planning steps take up "
+                        "to a few hundred ms): a robot that misses it stays for that step, and a quarter of it is "
+                        "how long a robot waits for a silent peer before going around it")
     p.add_argument("--join-timeout", type=float, default=60.0, metavar="S",
                    help="how long the world waits for all robots to join (default 60)")
     p.add_argument("--quiet", action="store_true", help="no progress display")

@@ -89,7 +89,7 @@ class Supervisor:
     listen: str | None = None
     external_robots: bool = False
     run_id: str = field(default_factory=new_run_id)
-    deadline_s: float = 1.0
+    deadline_s: float | None = None  # None: the planner's step_deadline_s (1 s for all but binswarm)
     join_timeout_s: float = 60.0
     progress: bool = False
     record: str | None = None  # MCAP path; None: no recorder
@@ -113,6 +113,12 @@ class Supervisor:
     _connect: list[str] = field(default_factory=list)
     _workdir: Path | None = None
     _segments: int = 0
+
+    def __post_init__(self) -> None:
+        if self.deadline_s is None:
+            from swarm.planners import planner_class
+
+            self.deadline_s = planner_class(self.algorithm).step_deadline_s
 
     # -- processes -------------------------------------------------------------------------
     def endpoint(self) -> tuple[str, str]:

@@ -66,6 +66,9 @@ class Planner(ABC):
     name: ClassVar[str]
     #: False for planners that must not run in the distributed swarm (they read ground truth).
     distributed: ClassVar[bool] = True
+    #: The swarm's default per-step deadline (s) for this planner: long enough for its slowest
+    #: decisions, so that a fault-free run never goes around a robot that is merely thinking.
+    step_deadline_s: ClassVar[float] = 1.0
 
     def __init__(self, config: PlannerConfig | None = None) -> None:
         self.config = config or PlannerConfig()

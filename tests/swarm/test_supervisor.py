@@ -77,3 +77,15 @@ def test_launch_bad_input_is_one_line(swarm_runner):
     assert code == 2 and len(err.strip().splitlines()) == 1
     code, _, err, _ = swarm_runner.launch("--external-robots")
     assert code == 2 and "--listen" in err
+
+
+def test_the_default_deadline_is_the_planners():
+    """binswarm's re-planning decisions take longer than a step of the others: its default deadline
+    is longer, so that a fault-free run never goes around a robot that is still thinking."""
+    from swarm.scenario import build_scenario
+    from swarm.supervisor import Supervisor
+
+    scenario = build_scenario("random:12x12:seed=1", robots=2, steps=5, seed=0)
+    assert Supervisor(scenario, "proposed", []).deadline_s == 1.0
+    assert Supervisor(scenario, "binswarm", []).deadline_s == planner_class("binswarm").step_deadline_s > 1.0
+    assert Supervisor(scenario, "binswarm", [], deadline_s=2.0).deadline_s == 2.0

@@ -187,6 +187,18 @@ def lane_runs(geo: Geometry, lane: np.ndarray, step: int, min_run: int) -> list[
     return sorted(keep)
 
 
+VIEWPOINT_KINDS = ("greedy", "lanes")
+
+
+def viewpoint_kinds(text: str, planner: str) -> tuple[str, ...]:
+    """A planner's ``viewpoints`` knob ("greedy,lanes") as kinds; ValueError naming an unknown one."""
+    kinds = tuple(x for x in text.replace(" ", "").split(",") if x)
+    for v in kinds:
+        if v not in VIEWPOINT_KINDS:
+            raise ValueError(f"{planner}: unknown viewpoint set {v!r} ({', '.join(VIEWPOINT_KINDS)})")
+    return kinds
+
+
 def viewpoint_sets(geo: Geometry, kinds: tuple[str, ...], min_run: int = 3) -> list[tuple[str, list[int]]]:
     """The candidate viewpoint sets, each a list of flat indices, named.
 

@@ -83,7 +83,7 @@ from swarm.planners.frontier import (FrontierPlanner, Goal, PaddedGrid, Search, 
                                      padded_grid, route, wavefront)
 from swarm.rng import Purpose
 from swarm.routing import (Geometry, Plan, Rehearsal, RouteSearch, distance_fields, greedy_complete, rehearse,
-                           trim_to_budget, viewpoint_sets)
+                           trim_to_budget, viewpoint_kinds, viewpoint_sets)
 
 PLAN_KEY = "binswarm_plan"  # token.extra: the plan made this step by the first robot of the order
 MEMORY_KEY = "binswarm"  # ctx.memory: the plan this robot follows and its place on its route
@@ -112,14 +112,12 @@ class BinswarmParams:
         if min(params.replan_every, params.budget_replan_every) < 1 or min(params.fresh_every, params.search_work) < 0:
             raise ValueError("binswarm: replan_every and budget_replan_every must be >= 1, "
                              "fresh_every and search_work >= 0")
-        for v in params.viewpoint_sets:
-            if v not in ("greedy", "lanes"):
-                raise ValueError(f"binswarm: unknown viewpoint set {v!r} (greedy, lanes)")
+        viewpoint_kinds(params.viewpoints, "binswarm")  # a ValueError for an unknown kind
         return params
 
     @property
     def viewpoint_sets(self) -> tuple[str, ...]:
-        return tuple(x for x in self.viewpoints.replace(" ", "").split(",") if x)
+        return viewpoint_kinds(self.viewpoints, "binswarm")
 
 
 # --------------------------------------------------------------------------- planning (pure)

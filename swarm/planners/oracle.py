@@ -96,8 +96,9 @@ import numpy as np
 
 from swarm.cooperation import Token
 from swarm.planners.base import Decision, DecisionContext, Planner, parse_options
-from swarm.routing import (INF, Geometry, Plan, Rehearsal, RouteSearch, distance_fields, rehearse,
-                           trim_to_budget, viewpoint_sets)
+from swarm.routing import (INF, Geometry, Plan, Rehearsal, RouteSearch, distance_fields, rehearse, trim_to_budget,
+                           viewpoint_kinds, viewpoint_sets)
+
 MEMORY_KEY = "oracle_next"  # index of the next viewpoint of the robot's route
 TRIM_SLACK = (0.0, 0.05, 0.1, 0.15, 0.2, 0.3)  # budget mode: routes trimmed to budget * (1 + slack)
 
@@ -115,14 +116,12 @@ class OracleParams:
     @classmethod
     def from_options(cls, options: dict[str, Any]) -> "OracleParams":
         params = parse_options(cls, "oracle", options)
-        for v in params.viewpoint_sets:
-            if v not in ("greedy", "lanes"):
-                raise ValueError(f"oracle: unknown viewpoint set {v!r} (greedy, lanes)")
+        viewpoint_kinds(params.viewpoints, "oracle")  # a ValueError for an unknown kind
         return params
 
     @property
     def viewpoint_sets(self) -> tuple[str, ...]:
-        return tuple(x for x in self.viewpoints.replace(" ", "").split(",") if x)
+        return viewpoint_kinds(self.viewpoints, "oracle")
 
 
 def naive_bound(cells: int, robots: int) -> int:

@@ -259,11 +259,14 @@ def make_plan(ctx: DecisionContext, previous: RoutePlan | None, params: Binswarm
     cap = REHEARSAL_CAP * (geo.h + geo.w)
     previous_routes = None if previous is None else [list(r) for r in previous.routes]
     left = None if ctx.budget is None else ctx.budget - ctx.step
-    with_fresh = bool(params.fresh_every) and ctx.step % params.fresh_every == 0
-    plans = candidates(geo, previous_routes, with_fresh, params)
+    fresh_due = bool(params.fresh_every) and ctx.step % params.fresh_every == 0
+    expect_tight = params.budget_aware and previous is not None and previous.tight
+    plans = candidates(geo, previous_routes, fresh_due or expect_tight, params)
     tight = params.budget_aware and left is not None and left > 0 and _longest(plans[0]) > left
-    if tight and not with_fresh and previous is not None:  # a short budget: every re-plan weighs fresh plans too
+    if tight and not (fresh_due or expect_tight):  # a short budget: every re-plan weighs fresh plans too
         plans = candidates(geo, previous_routes, True, params)
+    elif not tight and expect_tight and not fresh_due:
+        plans = plans[:1]  # the budget fits again: the repaired plan, as on any other step
     if len(plans) == 1 and not tight:
         return _route_plan(plans[0], ctx.step, False)  # nothing to choose: no rehearsal needed
     if len(plans) > 2 and not tight:  # the repaired plan against the fresh one with the shortest longest route

@@ -154,9 +154,10 @@ class RoutePlan:
         return cls(step, routes, eta, tight)
 
 
-def _geometry(ctx: DecisionContext) -> Geometry:
-    """The belief as a routing map: known obstacles blocked, unknown cells free, searched cells done."""
-    return Geometry(ctx.belief.obstacle, ctx.positions, ctx.belief.searched)
+def _geometry(ctx: DecisionContext, present: list[int]) -> Geometry:
+    """The belief as a routing map for the ``present`` robots: known obstacles blocked, unknown cells
+    free, searched cells done."""
+    return Geometry(ctx.belief.obstacle, np.asarray(ctx.positions)[present], ctx.belief.searched)
 
 
 @dataclass
@@ -250,14 +251,18 @@ def _finish(r: Rehearsal) -> tuple[int, int]:
     return (r.makespan if r.makespan is not None else 10 ** 9, -sum(r.curve))
 
 
-def make_plan(ctx: DecisionContext, previous: RoutePlan | None, params: BinswarmParams) -> RoutePlan:
+def make_plan(ctx: DecisionContext, previous: RoutePlan | None, params: BinswarmParams,
+              present: list[int] | None = None) -> RoutePlan:
     """The plan for the swarm from this robot's belief: repaired from ``previous`` (fresh when
     there is none, or competing with a fresh one every ``fresh_every`` steps), trimmed to the
-    remaining budget when it would not finish in it."""
-    geo = _geometry(ctx)
+    remaining budget when it would not finish in it. Only the ``present`` robots (those in the
+    step's order; None: all) get viewpoints: a dead or stalled robot's share goes to the others."""
+    n = len(ctx.positions)
+    present = list(range(n)) if present is None else sorted(present)
+    geo = _geometry(ctx, present)
     searched = geo.pad(ctx.belief.searched)
     cap = REHEARSAL_CAP * (geo.h + geo.w)
-    previous_routes = None if previous is None else [list(r) for r in previous.routes]
+    previous_routes = None if previous is None else [list(previous.routes[i]) for i in present]
     left = None if ctx.budget is None else ctx.budget - ctx.step
     fresh_due = bool(params.fresh_every) and ctx.step % params.fresh_every == 0
     expect_tight = params.budget_aware and previous is not None and previous.tight
@@ -268,7 +273,7 @@ def make_plan(ctx: DecisionContext, previous: RoutePlan | None, params: Binswarm
     elif not tight and expect_tight and not fresh_due:
         plans = plans[:1]  # the budget fits again: the repaired plan, as on any other step
     if len(plans) == 1 and not tight:
-        return _route_plan(plans[0], ctx.step, False)  # nothing to choose: no rehearsal needed
+        return _route_plan(plans[0], ctx.step, False, present, n)  # nothing to choose: no rehearsal needed
     if len(plans) > 2 and not tight:  # the repaired plan against the fresh one with the shortest longest route
         plans = [plans[0], min(plans[1:], key=_longest)] if previous is not None else plans
     rehearsed = [(p, _rehearsal(p, ctx, searched, cap)) for p in plans]
@@ -282,7 +287,7 @@ def make_plan(ctx: DecisionContext, previous: RoutePlan | None, params: Binswarm
                 trimmed = Plan(geo, trim_to_budget(p, left + round(left * slack)), p.dist, p.sources, params.help)
                 options.append((_rehearsal(trimmed, ctx, searched, left).covered_by(left), -j - 1, -k, trimmed))
         plan = max(options, key=lambda o: o[:3])[3]
-    return _route_plan(plan, ctx.step, tight)
+    return _route_plan(plan, ctx.step, tight, present, n)
 
 
 def _longest(plan: Plan) -> int:
@@ -290,8 +295,13 @@ def _longest(plan: Plan) -> int:
     return max((e[-1] for e in _etas(plan, 0) if e), default=0)
 
 
-def _route_plan(plan: Plan, step: int, tight: bool) -> RoutePlan:
-    return RoutePlan(step, tuple(tuple(r) for r in plan.routes), tuple(tuple(e) for e in _etas(plan, step)), tight)
+def _route_plan(plan: Plan, step: int, tight: bool, present: list[int], robots: int) -> RoutePlan:
+    """The plan over all ``robots``: the routes of the ``present`` ones, nothing for the others."""
+    routes: list[tuple[int, ...]] = [()] * robots
+    etas: list[tuple[int, ...]] = [()] * robots
+    for k, (r, e) in zip(present, zip(plan.routes, _etas(plan, step))):
+        routes[k], etas[k] = tuple(r), tuple(e)
+    return RoutePlan(step, tuple(routes), tuple(etas), tight)
 
 
 def _etas(plan: Plan, step: int) -> list[list[int]]:
@@ -392,7 +402,7 @@ class BinswarmPlanner(Planner):
         if mem is not None and mem["plan"].tight and ctx.belief.searched.size <= self.params.budget_cells:
             every = self.params.budget_replan_every
         if mem is None or ctx.step % every == 0:
-            plan = make_plan(ctx, None if mem is None else mem["plan"], self.params)
+            plan = make_plan(ctx, None if mem is None else mem["plan"], self.params, token.order)
             token.extra[PLAN_KEY] = plan.to_msg()
 
     def _adopt(self, ctx: DecisionContext, token: Token, size: int) -> dict[str, Any]:
@@ -403,7 +413,7 @@ class BinswarmPlanner(Planner):
             if plan is not None and (mem is None or plan.step != mem["plan"].step):
                 mem = {"plan": plan, "next": 0}
         if mem is None:  # no plan received and none kept (e.g. a restarted robot): plan alone
-            mem = {"plan": make_plan(ctx, None, self.params), "next": 0}
+            mem = {"plan": make_plan(ctx, None, self.params, token.order), "next": 0}
         ctx.memory[MEMORY_KEY] = mem
         return mem
 

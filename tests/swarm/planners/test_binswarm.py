@@ -146,3 +146,21 @@ def test_lazy_search_agrees_with_the_full_search(seed, h, w):
         assert lazy.distance(int(cell)) == full.dist[cell]
         if full.dist[cell] >= 0:
             assert lazy.search.first[cell] == full.first[cell]
+
+
+def test_an_absent_robot_gets_no_viewpoints():
+    """A robot out of the step's order (dead, or counted out) keeps no share of the search: the
+    present robots' routes cover every cell still to cover."""
+    scenario = build_scenario("random:20x20:seed=3", robots=3, seed=0, steps=45)
+    planner = make_planner("binswarm")
+    robots = [RobotState(i, Belief.empty(scenario.grid.obstacles.shape)) for i in range(3)]
+    alive = np.array([True, False, True])
+    token, _ = decide_step(planner, robots, np.asarray(scenario.starts), 0, 0, alive=alive, budget=1000)
+    plan = RoutePlan.from_msg(token.extra[PLAN_KEY], 3, 22 * 22)
+    assert plan.routes[1] == () and plan.routes[0] and plan.routes[2]
+    geo = Geometry(robots[0].belief.obstacle, np.asarray(scenario.starts)[[0, 2]], robots[0].belief.searched)
+    covered = np.zeros(geo.size, bool)
+    for v in plan.routes[0] + plan.routes[2]:
+        covered[v + geo.window] = True
+    covered[geo.starts[:, None] + geo.window[None, :]] = True
+    assert not (geo.need & ~covered).any()

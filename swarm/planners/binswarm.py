@@ -61,7 +61,8 @@ lives in its own ``ctx.memory``. The token carries the plan (``token.extra["bins
 the step it was made, each robot's route as flat cell indices and each viewpoint's planned
 arrival step) only on re-planning steps; on the others each robot follows the plan in its memory.
 A robot that missed a plan (it was restarted, or a token was lost) follows its old one, or, with
-none, re-plans on its own. Everything is deterministic, so `swarm launch` reproduces `swarm sim`.
+none, re-plans on its own. Only the robots in the step's order (the present ones) get viewpoints:
+the share of a robot that died or was counted out goes to the others at the next re-plan. Everything is deterministic, so `swarm launch` reproduces `swarm sim`.
 
 Scale
 -----

@@ -78,6 +78,7 @@ TOPIC_COVERAGE = "/coverage"
 TOPIC_BIN = "/bin"
 TOPIC_ROBOTS = "/robots"
 TOPIC_EVENTS = "/events"
+FINAL_SLACK_NS = 500_000_000  # see _events: how far a robot's departure may precede the final event
 
 GRID = "foxglove.Grid"
 SCENE_UPDATE = "foxglove.SceneUpdate"
@@ -587,7 +588,11 @@ def _events(run: _Run) -> list[tuple[int, str, dict]]:
             add(t, LOG_INFO, f"{role} joined", role)
             continue
         k = run.step_at(t)
-        ended = (end_time is not None and t >= end_time) or (final_seen and t >= run.steps[-1][0])
+        # a robot quits on the final step event; the recorder may hear its liveliness token go
+        # before that event's sample (two channels, no common order), so a departure just before
+        # the final event of a finished run is the run ending too
+        ended = ((end_time is not None and t >= end_time)
+                 or (final_seen and t >= run.steps[-1][0] - FINAL_SLACK_NS))
         if ended or role == "recorder":
             add(t, LOG_INFO, f"{role} left", role)
         else:

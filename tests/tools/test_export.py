@@ -322,9 +322,13 @@ def test_refusals_and_deaths_become_events_and_deletions():
         def params(self):
             return {}
 
-    run = X._Run(Rec(), np.zeros((3, 3), bool), [(100 + k, m) for k, m in enumerate(steps)], {}, [], {}, None,
-                 [(50, "robot1", True), (101, "robot1", False)], 50, 102)
+    second = 10 ** 9  # log times are nanoseconds
+    run = X._Run(Rec(), np.zeros((3, 3), bool), [(100 + k * second, m) for k, m in enumerate(steps)], {}, [], {},
+                 None, [(50, "robot0", True), (50, "robot1", True), (101 + second, "robot1", False),
+                        (100 + 2 * second - second // 10, "robot0", False)], 50, 102 + 2 * second)
     texts = {m["message"]: m["level"] for _, _, m in X._events(run)}
+    # robot 0 quit on the final event, though the recorder heard it a little before that event
+    assert texts["robot0 left"] == X.LOG_INFO
     assert texts["step 0: the move of robot 1 was refused (occupied)"] == X.LOG_WARNING
     assert texts["robot 1 died at step 2"] == X.LOG_ERROR
     assert texts["robot1 left at step 1, before the run ended"] == X.LOG_WARNING

@@ -109,8 +109,7 @@ def check_planner_options(name: str, config) -> None:
     from swarm.planners import make_planner
 
     try:
-        planner = make_planner(name, config)
-        getattr(planner, "params", None)  # planners that read their knobs lazily
+        make_planner(name, config)
     except (ValueError, TypeError) as e:
         raise UsageError(f"--set: {e}") from None
 
@@ -160,6 +159,8 @@ def algorithm_argv(args: argparse.Namespace) -> list[str]:
     out: list[str] = []
     for opt in ALGORITHM_OPTIONS:
         out += [opt, str(getattr(args, opt[2:].replace("-", "_")))]
+    for item in getattr(args, "planner_options", []):
+        out += ["--set", item]
     return out
 
 

@@ -279,9 +279,9 @@ def avoidance_point(field: Field, seen: np.ndarray) -> np.ndarray:
 class ArpsoPlanner(Planner):
     name = "arpso"
 
-    @property
-    def params(self) -> ArpsoParams:
-        return ArpsoParams.from_options(self.config.options)
+    def __init__(self, config=None) -> None:
+        super().__init__(config)
+        self.params = ArpsoParams.from_options(self.config.options)  # once: a bad knob fails at construction
 
     def decide(self, ctx: DecisionContext, token: Token, legal: np.ndarray) -> Decision:
         p = self.params

@@ -254,9 +254,9 @@ def route(grid: PaddedGrid, goal: Goal, search: Search, heading: int) -> tuple[C
 class FrontierPlanner(Planner):
     name = "frontier"
 
-    @property
-    def params(self) -> FrontierParams:
-        return FrontierParams.from_options(self.config.options)
+    def __init__(self, config=None) -> None:
+        super().__init__(config)
+        self.params = FrontierParams.from_options(self.config.options)  # once: a bad knob fails at construction
 
     def decide(self, ctx: DecisionContext, token: Token, legal: np.ndarray) -> Decision:
         if not legal.any():

@@ -26,6 +26,16 @@ def test_launch_reproduces_sim(swarm_runner, algorithm, robots, size):
     assert doc == ref
 
 
+def test_planner_knobs_reach_the_robots(swarm_runner):
+    """``--set`` travels to the world and the robots: the swarm runs the changed planner, as sim does."""
+    args = ["--map", "random:20x20:seed=3", "--robots", "4", "--seed", "0", "--steps", "30",
+            "--algorithm", "frontier"]
+    code, _, err, doc = swarm_runner.launch(*args, "--set", "frontier.beta=2.0", "--deadline", "5")
+    assert code == 0, err[-2000:]
+    assert doc == swarm_runner.sim(*args, "--set", "frontier.beta=2.0")
+    assert doc["robots"] != swarm_runner.sim(*args)["robots"]  # the knob changes the paths
+
+
 def test_default_scenario_launch_equals_sim(swarm_runner):
     code, _, err, doc = swarm_runner.launch("--deadline", "5")
     assert code == 0, err[-2000:]

@@ -161,9 +161,8 @@ def test_memory_and_token_stay_serialisable() -> None:
 
 
 def test_rejects_unknown_options() -> None:
-    planner = make_planner("arpso", PlannerConfig(options={"arpso": {"omega": 1}}))
-    with pytest.raises(ValueError, match="omega"):
-        planner.params
+    with pytest.raises(ValueError, match="omega"):  # at construction, not at the first decision
+        make_planner("arpso", PlannerConfig(options={"arpso": {"omega": 1}}))
 
 
 def test_beats_random_on_generated_maps() -> None:

@@ -165,9 +165,8 @@ def test_optimistic_planning_aims_into_unsearched_space() -> None:
 
 
 def test_rejects_unknown_options() -> None:
-    planner = make_planner("frontier", PlannerConfig(options={"frontier": {"gamma": 1}}))
-    with pytest.raises(ValueError, match="gamma"):
-        planner.params
+    with pytest.raises(ValueError, match="gamma"):  # at construction, not at the first decision
+        make_planner("frontier", PlannerConfig(options={"frontier": {"gamma": 1}}))
 
 
 def test_covers_most_of_a_generated_map() -> None:

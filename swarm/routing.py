@@ -22,6 +22,7 @@ re-plans on what the robots have sensed, treating unknown cells as free.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Callable
 
 import numpy as np
 
@@ -495,6 +496,28 @@ def split_tour(M: np.ndarray, n: int, tour: list[int]) -> list[list[int]]:
 # --------------------------------------------------------------------------- the plan
 
 
+@dataclass
+class Fields:
+    """Breadth-first distance fields from the robots (rows 0..N-1) and from viewpoints, computed
+    once for every candidate plan's viewpoints together."""
+
+    sources: np.ndarray  # flat index of each row's source: the starts, then the viewpoints
+    dist: np.ndarray  # (sources, cells) int16, INF where unreachable
+    row_of: dict[int, int]
+
+    @classmethod
+    def of(cls, geo: Geometry, viewpoints: set[int]) -> "Fields":
+        """Fields from the starts and from every viewpoint not on a start (that one is sensed at once)."""
+        on_start = set(geo.starts.tolist())
+        sources = np.concatenate([geo.starts, np.array(sorted(set(viewpoints) - on_start), dtype=np.int64)])
+        return cls(sources, distance_fields(geo, sources), {int(v): i for i, v in enumerate(sources.tolist())})
+
+    def matrix(self, nodes: np.ndarray) -> np.ndarray:
+        """Moves between route-search nodes (flat indices, each a source), int64."""
+        rows = np.array([self.row_of[int(v)] for v in nodes], dtype=np.int64)
+        return self.dist[rows][:, nodes].astype(np.int64)
+
+
 class Plan:
     """Routes of viewpoints per robot, each viewpoint's distance field and its assigned cells,
     and the move rule that both the rehearsal and the real decisions use."""
@@ -508,6 +531,10 @@ class Plan:
         self.row_of = {int(v): i for i, v in enumerate(sources.tolist())}  # a start keeps its own row
         self.help_others = help_others
         self.assign()
+
+    def with_routes(self, routes: list[list[int]]) -> "Plan":
+        """The same map and distance fields, other routes (e.g. trimmed to a budget)."""
+        return Plan(self.geo, routes, self.dist, self.sources, self.help_others)
 
     def leg(self, a: int, b: int) -> int:
         return int(self.dist[self.row_of[a], b])
@@ -721,3 +748,21 @@ def trim_to_budget(plan: Plan, budget: int) -> list[list[int]]:
             seqs[i].insert(p + 1, v)
             lengths[i] += add
     return [seq[1:] for seq in seqs]
+
+
+def best_by_budget(candidates: list[tuple[Plan, Rehearsal]], budget: int, slacks: tuple[float, ...],
+                   rehearse_to: Callable[[Plan], Rehearsal]) -> tuple[Plan, Rehearsal]:
+    """Of the rehearsed ``candidates``, each as it is and trimmed to route lengths from ``budget``
+    up to ``budget * (1 + max(slacks))`` (viewpoints swept on the way make routes shorter than
+    planned), the one covering the most cells by ``budget``; ties: untrimmed, then the shorter
+    trim, then the earlier candidate. ``rehearse_to`` plays a trimmed plan up to the budget."""
+    lengths = sorted({budget + round(budget * f) for f in slacks})
+    options = []
+    for k, (plan, rh) in enumerate(candidates):
+        options.append((rh.covered_by(budget), 0, -k, plan, rh))
+        for j, length in enumerate(lengths):
+            trimmed = plan.with_routes(trim_to_budget(plan, length))
+            trh = rehearse_to(trimmed)
+            options.append((trh.covered_by(budget), -j - 1, -k, trimmed, trh))
+    best = max(options, key=lambda o: o[:3])
+    return best[3], best[4]

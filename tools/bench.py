@@ -21,7 +21,7 @@ per step within the limit.
 Steps past the limit: every trial runs once with ``--extend`` (3) times the paper's step budget
 and stops as soon as the limit is passed and every cell is searched (nothing can change after
 that). The numbers at the limit are read off that run: a planner's first ``limit`` decisions do
-not depend on the budget -- except for planners that read it (``reads_budget``: the oracle),
+not depend on the budget -- except for planners that read it (``reads_budget``: the oracle and binswarm),
 which get a run with the paper's budget for them and, if that run did not search everything,
 a second run with the extended budget for the steps-to numbers. Rows that share maps, robots and
 steps and differ only in the number of targets (Table III N = 4 and Table IV 20x20) share their
@@ -213,11 +213,11 @@ def _median(values: Sequence[float]) -> float | None:
 
 
 def reads_budget(algorithm: str) -> bool:
-    """Whether a planner's decisions depend on the step budget (it says so with ``reads_budget``,
-    as the known-map ``oracle`` does); every other planner decides the same whatever the budget."""
+    """Whether a planner's decisions depend on the step budget (``Planner.reads_budget``: the
+    known-map ``oracle`` and ``binswarm``); every other planner decides the same whatever the budget."""
     from swarm.planners import planner_class
 
-    return bool(getattr(planner_class(algorithm), "reads_budget", False))
+    return planner_class(algorithm).reads_budget
 
 
 def _jsonable(value: Any) -> Any:
@@ -244,7 +244,7 @@ def run_trials(row: Row, algorithm: str, trial: int, config: PlannerConfig | Non
     cell is searched and the limit is passed (nothing can change after that). Cov, Suc, free
     coverage, distance, turns, revisits and the decision time are read at the paper's limit,
     from the same run: a planner's first ``limit`` decisions do not depend on the budget.
-    A planner that reads the budget (``reads_budget``: the oracle) gets a run with the paper's
+    A planner that reads the budget (``reads_budget``: the oracle, binswarm) gets a run with the paper's
     budget for those, and a second one with the extended budget for the steps-to numbers unless
     the first one already searched every cell.
 
@@ -519,10 +519,15 @@ def naive_bound_of(row: Row) -> int:
     return naive_bound(row.width * row.height, row.robots)
 
 
-def _grid_text(cells: list[tuple[str, ...]], right: set[int]) -> list[str]:
-    widths = [max(len(c[i]) for c in cells) for i in range(len(cells[0]))]
+def _grid_text(cells: list[tuple[str, ...] | None], right: set[int]) -> list[str]:
+    """Aligned text columns: the header (cells[0]), a rule, then the rows; None is a blank line.
+    Columns in ``right`` are right-aligned."""
+    rows = [c for c in cells if c is not None]
+    widths = [max(len(c[i]) for c in rows) for i in range(len(rows[0]))]
 
-    def fmt(c: tuple[str, ...]) -> str:
+    def fmt(c: tuple[str, ...] | None) -> str:
+        if c is None:
+            return ""
         return "  ".join(x.rjust(widths[i]) if i in right else x.ljust(widths[i]) for i, x in enumerate(c)).rstrip()
 
     return [fmt(cells[0]), "  ".join("-" * w for w in widths)] + [fmt(c) for c in cells[1:]]
@@ -536,26 +541,12 @@ def format_table_text(table: int, rows: Sequence[Row], summaries: Sequence[dict]
              f"  runs continue to {ext}x the limit: steps95/steps100 = median steps to 95 %/100 % free coverage, "
              "all100 = steps to 100 % of all cells (median / mean),",
              "  each over the runs reaching it (n of trials); ms/dec = mean decision time per robot per step"]
-    cells = [_TEXT_HEADER]
-    groups: list[list[tuple[str, ...]]] = []
+    cells: list[tuple[str, ...] | None] = [_TEXT_HEADER]
     for row in rows:
         group = [_text_cells(s) for s in summaries if s["row"] == row.row_id]
         if group:
-            groups.append(group)
-            cells.extend(group)
-    widths = [max(len(c[i]) for c in cells) for i in range(len(_TEXT_HEADER))]
-    right = {1, 5, 6, 10}
-
-    def fmt(c: tuple[str, ...]) -> str:
-        return "  ".join(x.rjust(widths[i]) if i in right else x.ljust(widths[i]) for i, x in enumerate(c)).rstrip()
-
-    lines.append(fmt(_TEXT_HEADER))
-    lines.append("  ".join("-" * w for w in widths))
-    for gi, group in enumerate(groups):
-        if gi:
-            lines.append("")
-        for c in group:
-            lines.append(fmt(c))
+            cells += ([None] if len(cells) > 1 else []) + group  # a blank line between rows
+    lines += _grid_text(cells, {1, 5, 6, 10})
     side = format_side_by_side_text(table, rows, summaries)
     if side:
         lines += ["", side]
@@ -1213,6 +1204,7 @@ def run_swarm(args: argparse.Namespace) -> int:
 def run_faults(args: argparse.Namespace) -> int:
     from swarm.cli import algorithm_argv
     from swarm.faults import FaultSpecError, parse_fault
+    from swarm.planners import planner_class
     from tools.bench_faults import DEFAULT_FAULTS, HEADER, run_fault_bench
 
     specs = DEFAULT_FAULTS if args.faults == "default" else tuple(x for x in args.faults.split(",") if x)
@@ -1226,7 +1218,9 @@ def run_faults(args: argparse.Namespace) -> int:
     algorithm = resolve_algorithms(args.algorithms, ["proposed"])[0]
     require_distributed([algorithm], "--faults")
     planner_config(args)
-    print(f"Faults in a real swarm: {algorithm}, 4 robots, {args.swarm_map}, {args.fault_steps} steps, deadline 1 s; "
+    deadline = planner_class(algorithm).step_deadline_s  # the swarm's default for this planner
+    print(f"Faults in a real swarm: {algorithm}, 4 robots, {args.swarm_map}, {args.fault_steps} steps, "
+          f"deadline {deadline:g} s; "
           "each run against the clean one")
     print(HEADER)
     run_fault_bench(specs, args.swarm_map, 4, args.fault_steps, algorithm, Path(args.out) / "faults",

@@ -33,7 +33,7 @@ class FaultRow:
     events: int
 
 
-def one_run(scenario, algorithm: str, params: list[str], faults, record: Path, deadline: float):
+def one_run(scenario, algorithm: str, params: list[str], faults, record: Path, deadline: float | None):
     sup = Supervisor(scenario, algorithm, params, faults=faults, record=str(record), deadline_s=deadline)
     t0 = time.perf_counter()
     result = sup.run()
@@ -41,7 +41,7 @@ def one_run(scenario, algorithm: str, params: list[str], faults, record: Path, d
 
 
 def run_fault_bench(specs: tuple[str, ...], map_spec: str, robots: int, steps: int, algorithm: str, out: Path,
-                    params: list[str], deadline: float = 1.0) -> list[FaultRow]:
+                    params: list[str], deadline: float | None = None) -> list[FaultRow]:
     out.mkdir(parents=True, exist_ok=True)
     scenario = build_scenario(map_spec, robots=robots, steps=steps, seed=3)
     faults = [parse_fault(s, robots) for s in specs]

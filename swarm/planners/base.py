@@ -69,6 +69,9 @@ class Planner(ABC):
     #: The swarm's default per-step deadline (s) for this planner: long enough for its slowest
     #: decisions, so that a fault-free run never goes around a robot that is merely thinking.
     step_deadline_s: ClassVar[float] = 1.0
+    #: True for planners whose decisions depend on the run's step budget (``ctx.budget``): the
+    #: bench then runs them with the paper's budget for the numbers at the limit.
+    reads_budget: ClassVar[bool] = False
 
     def __init__(self, config: PlannerConfig | None = None) -> None:
         self.config = config or PlannerConfig()
@@ -127,14 +130,20 @@ def parse_options(cls: type, planner: str, options: dict[str, Any]) -> Any:
                          f"(known: {', '.join(sorted(known))})")
     for name, value in given.items():
         kind = hints[name]
-        ok = (isinstance(value, bool) if kind is bool else
-              isinstance(value, (int, float)) and not isinstance(value, bool) if kind is float else
-              isinstance(value, int) and not isinstance(value, bool) if kind is int else isinstance(value, kind))
-        if not ok:
+        if not _is_a(value, kind):
             raise ValueError(f"{planner}.{name}: expected {kind.__name__}, got {value!r}")
         if kind is float:
             given[name] = float(value)
     return cls(**given)
+
+
+def _is_a(value: Any, kind: type) -> bool:
+    """isinstance, except that a bool is no number and an int will do for a float."""
+    if isinstance(value, bool):
+        return kind is bool
+    if kind is float:
+        return isinstance(value, (int, float))
+    return isinstance(value, kind)
 
 
 def config_to_dict(config: PlannerConfig) -> dict[str, Any]:

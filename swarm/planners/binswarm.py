@@ -62,7 +62,8 @@ the step it was made, each robot's route as flat cell indices and each viewpoint
 arrival step) only on re-planning steps; on the others each robot follows the plan in its memory.
 A robot that missed a plan (it was restarted, or a token was lost) follows its old one, or, with
 none, re-plans on its own. Only the robots in the step's order (the present ones) get viewpoints:
-the share of a robot that died or was counted out goes to the others at the next re-plan. Everything is deterministic, so `swarm launch` reproduces `swarm sim`.
+the share of a robot that died or was counted out goes to the others at the next re-plan.
+Everything is deterministic, so `swarm launch` reproduces `swarm sim`.
 
 Scale
 -----
@@ -83,8 +84,8 @@ from swarm.planners.base import Decision, DecisionContext, Planner, parse_option
 from swarm.planners.frontier import (FrontierPlanner, Goal, PaddedGrid, Search, first_move,
                                      padded_grid, route, wavefront)
 from swarm.rng import Purpose
-from swarm.routing import (Geometry, Plan, Rehearsal, RouteSearch, distance_fields, greedy_complete, rehearse,
-                           trim_to_budget, viewpoint_kinds, viewpoint_sets)
+from swarm.routing import (Fields, Geometry, Plan, Rehearsal, RouteSearch, best_by_budget, greedy_complete,
+                           rehearse, viewpoint_kinds, viewpoint_sets)
 
 PLAN_KEY = "binswarm_plan"  # token.extra: the plan made this step by the first robot of the order
 MEMORY_KEY = "binswarm"  # ctx.memory: the plan this robot follows and its place on its route
@@ -107,14 +108,15 @@ class BinswarmParams:
     help: bool = True  # a robot with its route done helps the others
     max_cells: int = 2500  # larger maps: coordinated-frontier decisions instead of routing
 
-    @classmethod
-    def from_options(cls, options: dict[str, Any]) -> "BinswarmParams":
-        params = parse_options(cls, "binswarm", options)
-        if min(params.replan_every, params.budget_replan_every) < 1 or min(params.fresh_every, params.search_work) < 0:
+    def __post_init__(self) -> None:
+        if min(self.replan_every, self.budget_replan_every) < 1 or min(self.fresh_every, self.search_work) < 0:
             raise ValueError("binswarm: replan_every and budget_replan_every must be >= 1, "
                              "fresh_every and search_work >= 0")
-        viewpoint_kinds(params.viewpoints, "binswarm")  # a ValueError for an unknown kind
-        return params
+        viewpoint_kinds(self.viewpoints, "binswarm")  # a ValueError for an unknown kind
+
+    @classmethod
+    def from_options(cls, options: dict[str, Any]) -> "BinswarmParams":
+        return parse_options(cls, "binswarm", options)
 
     @property
     def viewpoint_sets(self) -> tuple[str, ...]:
@@ -161,22 +163,6 @@ def _geometry(ctx: DecisionContext, present: list[int]) -> Geometry:
     return Geometry(ctx.belief.obstacle, np.asarray(ctx.positions)[present], ctx.belief.searched)
 
 
-@dataclass
-class Fields:
-    """Breadth-first distance fields from the robots (rows 0..N-1) and from viewpoints, computed
-    once per re-plan for every candidate's viewpoints together."""
-
-    sources: np.ndarray
-    dist: np.ndarray
-    row_of: dict[int, int]
-
-    @classmethod
-    def of(cls, geo: Geometry, viewpoints: set[int]) -> "Fields":
-        on_start = set(geo.starts.tolist())
-        sources = np.concatenate([geo.starts, np.array(sorted(viewpoints - on_start), dtype=np.int64)])
-        return cls(sources, distance_fields(geo, sources), {int(v): i for i, v in enumerate(sources.tolist())})
-
-
 def _solve(geo: Geometry, fields_: Fields, routes: list[list[int]] | None, extra: list[int],
            params: BinswarmParams) -> Plan:
     """Routes over the viewpoints of ``routes`` plus ``extra`` with local search; ``routes`` None:
@@ -187,8 +173,7 @@ def _solve(geo: Geometry, fields_: Fields, routes: list[list[int]] | None, extra
     base = [[v for v in r if v not in on_start] for r in routes] if routes is not None else [[] for _ in range(n)]
     nodes = np.concatenate([geo.starts, np.array(sorted({v for r in base for v in r} | set(extra) - on_start),
                                                  dtype=np.int64)])  # route-search node k = nodes[k]
-    rows = np.array([fields_.row_of[int(v)] for v in nodes], dtype=np.int64)
-    M = fields_.dist[rows][:, nodes].astype(np.int64)
+    M = fields_.matrix(nodes)
     node_of = {int(v): k for k, v in enumerate(nodes.tolist())}
     search = RouteSearch(M, n, params.search_work)
     if routes is None:
@@ -280,14 +265,8 @@ def make_plan(ctx: DecisionContext, previous: RoutePlan | None, params: Binswarm
     rehearsed = [(p, _rehearsal(p, ctx, searched, cap)) for p in plans]
     plan, rh = min(rehearsed, key=lambda pr: _finish(pr[1]))  # the first (repaired) wins ties
     if tight and (rh.makespan is None or rh.makespan > left):
-        # the most cells by the budget: every candidate as it is and trimmed to a little above it
-        options = []
-        for k, (p, prh) in enumerate(rehearsed):
-            options.append((prh.covered_by(left), 0, -k, p))
-            for j, slack in enumerate(TRIM_SLACK):
-                trimmed = Plan(geo, trim_to_budget(p, left + round(left * slack)), p.dist, p.sources, params.help)
-                options.append((_rehearsal(trimmed, ctx, searched, left).covered_by(left), -j - 1, -k, trimmed))
-        plan = max(options, key=lambda o: o[:3])[3]
+        # the most cells by the budget: every candidate as it is and trimmed to it
+        plan, _ = best_by_budget(rehearsed, left, TRIM_SLACK, lambda p: _rehearsal(p, ctx, searched, left))
     return _route_plan(plan, ctx.step, tight, present, n)
 
 

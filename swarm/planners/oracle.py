@@ -96,7 +96,7 @@ import numpy as np
 
 from swarm.cooperation import Token
 from swarm.planners.base import Decision, DecisionContext, Planner, parse_options
-from swarm.routing import (INF, Geometry, Plan, Rehearsal, RouteSearch, distance_fields, rehearse, trim_to_budget,
+from swarm.routing import (INF, Fields, Geometry, Plan, Rehearsal, RouteSearch, best_by_budget, rehearse,
                            viewpoint_kinds, viewpoint_sets)
 
 MEMORY_KEY = "oracle_next"  # index of the next viewpoint of the robot's route
@@ -113,11 +113,12 @@ class OracleParams:
     help: bool = True  # a robot whose route is done goes for other robots' pending viewpoints
     rebalance: int = 2  # re-balance the best plan by its rehearsed finishing times, at most this often
 
+    def __post_init__(self) -> None:
+        viewpoint_kinds(self.viewpoints, "oracle")  # a ValueError for an unknown kind
+
     @classmethod
     def from_options(cls, options: dict[str, Any]) -> "OracleParams":
-        params = parse_options(cls, "oracle", options)
-        viewpoint_kinds(params.viewpoints, "oracle")  # a ValueError for an unknown kind
-        return params
+        return parse_options(cls, "oracle", options)
 
     @property
     def viewpoint_sets(self) -> tuple[str, ...]:
@@ -148,9 +149,6 @@ class Candidate:
 
 @dataclass
 class Candidates:
-    geo: Geometry
-    dist: np.ndarray
-    sources: np.ndarray
     items: list[Candidate]
     work: int  # local-search evaluations spent
 
@@ -171,21 +169,17 @@ def plan_candidates(obstacles: np.ndarray, starts: np.ndarray, seed: int, params
     n = len(geo.starts)
     sets = viewpoint_sets(geo, params.viewpoint_sets)
     on_start = set(geo.starts.tolist())
-    union = sorted({v for _, vs in sets for v in vs} - on_start)
-    sources = np.concatenate([geo.starts, np.array(union, dtype=np.int64)])
-    dist = distance_fields(geo, sources)
-    row_of = {int(v): i for i, v in enumerate(sources.tolist())}
+    fields = Fields.of(geo, {v for _, vs in sets for v in vs})
     limit = 4 * naive_bound(int(geo.need.sum()), n) + 4 * (geo.h + geo.w)
     items, work = [], 0
     for name, vs in sets:
         # a viewpoint on a start cell is sensed at step 0: it needs no visit
         nodes = np.concatenate([geo.starts, np.array([v for v in vs if v not in on_start], dtype=np.int64)])
-        rows = np.array([row_of[int(v)] for v in nodes])
-        matrix = dist[rows][:, nodes].astype(np.int64)
+        matrix = fields.matrix(nodes)
         search = RouteSearch(matrix, n, params.search_work)
         routes = search.solve()
         work += search.evals
-        plan = Plan(geo, [[int(nodes[v]) for v in r] for r in routes], dist, sources, params.help)
+        plan = Plan(geo, [[int(nodes[v]) for v in r] for r in routes], fields.dist, fields.sources, params.help)
         items.append(Candidate(name, plan, rehearse(plan, seed, limit), nodes, matrix))
     best = min(items, key=_key)
     for _ in range(params.rebalance):
@@ -194,18 +188,18 @@ def plan_candidates(obstacles: np.ndarray, starts: np.ndarray, seed: int, params
         node_of = {int(v): k for k, v in enumerate(best.nodes.tolist())}
         routes = [[node_of[v] for v in r] for r in best.plan.routes]
         search = RouteSearch(best.matrix, n, params.search_work // 4)
-        search.offsets = np.array([f - search.length(i, r) for i, (f, r) in enumerate(zip(best.rehearsal.finish, routes))],
-                                  dtype=float)
+        finish = best.rehearsal.finish
+        search.offsets = np.array([f - search.length(i, r) for i, (f, r) in enumerate(zip(finish, routes))], dtype=float)
         routes = search.solve(routes)
         work += search.evals
-        plan = Plan(geo, [[int(best.nodes[v]) for v in r] for r in routes], dist, sources, params.help)
+        plan = best.plan.with_routes([[int(best.nodes[v]) for v in r] for r in routes])
         cand = Candidate(best.name.split("/")[0] + "/rebalanced", plan, rehearse(plan, seed, limit),
                          best.nodes, best.matrix)
         if _key(cand) >= _key(best):
             break
         items.append(cand)
         best = cand
-    out = Candidates(geo, dist, sources, items, work)
+    out = Candidates(items, work)
     _CACHE[key] = out
     if len(_CACHE) > _CACHE_SIZE:
         _CACHE.popitem(last=False)
@@ -222,17 +216,10 @@ def build_plan(obstacles: np.ndarray, starts: np.ndarray, seed: int, budget: int
             "candidates": {c.name: c.rehearsal.makespan for c in cands.items}, "work": cands.work,
             "budget": budget, "budget_mode": False}
     if params.budget_aware and (rh.makespan is None or rh.makespan > budget):
-        # the most cells by the budget: each candidate as it is, and trimmed to route lengths a
-        # little above the budget too (viewpoints skipped on the way make routes shorter than planned)
-        options = [(c.rehearsal.covered_by(budget), 0, -k, c.plan, c.rehearsal) for k, c in enumerate(cands.items)]
-        lengths = sorted({budget + round(budget * f) for f in TRIM_SLACK})
-        for k, c in enumerate(cands.items):
-            for j, length in enumerate(lengths):
-                trimmed = Plan(cands.geo, trim_to_budget(c.plan, length), cands.dist, cands.sources, params.help)
-                trh = rehearse(trimmed, seed, budget)
-                options.append((trh.covered_by(budget), -j - 1, -k, trimmed, trh))
-        covered, _, _, plan, rh = max(options, key=lambda o: o[:3])
-        info.update(budget_mode=True, covered_by_budget=covered)
+        # the most cells by the budget: each candidate as it is and trimmed to it
+        plan, rh = best_by_budget([(c.plan, c.rehearsal) for c in cands.items], budget, TRIM_SLACK,
+                                  lambda p: rehearse(p, seed, budget))
+        info.update(budget_mode=True, covered_by_budget=rh.covered_by(budget))
     return plan, rh, info
 
 

@@ -3,7 +3,6 @@ coverage, leaves no process behind, and its recording reads."""
 
 from __future__ import annotations
 
-import json
 
 import numpy as np
 import pytest

@@ -207,16 +207,12 @@ def test_budget_blind_planners_run_once_and_the_oracle_twice_when_needed():
 def test_rows_sharing_maps_share_runs():
     """Table III N = 4 and Table IV 20x20 differ only in the number of targets, which no planner
     sees: one simulation serves both, and each row's Suc comes from its own targets."""
-    from swarm.planners import ALGORITHMS, planner_class
+    from swarm.planners import ALGORITHMS
 
     row3 = next(r for r in bench.table_rows(3) if r.robots == 4)
     row4 = next(r for r in bench.table_rows(4) if r.size == "20x20")
     assert [(r.row_id, [t.row_id for t in tw]) for r, tw in bench.twin_groups([row3, row4])] == [("3:4", ["4:20x20"])]
     for alg in ALGORITHMS:
-        try:
-            planner_class(alg)
-        except ImportError:
-            continue
         rec3, _, twins = bench.run_trials(row3, alg, 1, twins=[row4])
         shared, m = twins["4:20x20"]
         alone, m4 = bench.run_trial(row4, alg, 1)

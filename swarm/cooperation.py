@@ -15,6 +15,7 @@ makes swaps impossible, so the chain never needs to backtrack.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from functools import lru_cache
 from typing import Any
 
 import numpy as np
@@ -36,17 +37,23 @@ def decision_order(positions: np.ndarray, seed: int, step: int, alive: np.ndarra
     ids = [i for i in range(len(positions)) if alive is None or alive[i]]
     if not ids:
         return []
-    first = ids[int(rng_for(seed, step, -1, Purpose.ORDER).integers(len(ids)))]
+    first = ids[_first_draw(seed, step, len(ids))]
     order = [first]
     rest = [i for i in ids if i != first]
-    pos = np.asarray(positions, dtype=float)
+    pos = [(int(r), int(c)) for r, c in np.asarray(positions).tolist()]
     while rest:
-        last = pos[order[-1]]
-        d2 = [float(((pos[i] - last) ** 2).sum()) for i in rest]
-        nxt = rest[int(np.argmin(d2))]  # argmin returns the first minimum: the lowest id
+        r0, c0 = pos[order[-1]]
+        nxt = min(rest, key=lambda i: (pos[i][0] - r0) ** 2 + (pos[i][1] - c0) ** 2)  # ties: the lowest id
         order.append(nxt)
         rest.remove(nxt)
     return order
+
+
+@lru_cache(maxsize=4096)
+def _first_draw(seed: int, step: int, count: int) -> int:
+    """The seeded random first robot's place among ``count`` ordered ids (cached: rehearsals and
+    every robot of a step ask for the same draw, and making a generator costs ~20 us)."""
+    return int(rng_for(seed, step, -1, Purpose.ORDER).integers(count))
 
 
 @dataclass

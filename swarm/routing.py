@@ -26,6 +26,7 @@ from typing import Callable
 
 import numpy as np
 
+from swarm import route_kernels
 from swarm.cooperation import decision_order
 from swarm.geometry import DIRECTIONS, WINDOW
 
@@ -96,34 +97,8 @@ def _dilate(mask: np.ndarray) -> np.ndarray:
 
 def distance_fields(geo: Geometry, sources: np.ndarray) -> np.ndarray:
     """Breadth-first distances (moves on the 8-connected free grid) from every source to every
-    flat index: int16 (S, size), INF where unreachable.
-
-    All sources advance together, one bit each (a bit-parallel BFS): a layer is a 3x3 dilation
-    of packed bytes, and only the (cell, source) pairs first reached in that layer are unpacked.
-    """
-    s = len(sources)
-    nb = (s + 7) // 8
-    shape2 = (geo.h + 2, geo.w + 2)
-    reached = np.zeros((geo.size, nb), np.uint8)
-    src = np.arange(s)
-    np.bitwise_or.at(reached, (sources, src // 8), (0x80 >> (src % 8)).astype(np.uint8))
-    mask = np.where(geo.passable, 0xFF, 0).astype(np.uint8)[:, None]
-    dist = np.full((s, geo.size), INF, np.int16)
-    dist[src, sources] = 0
-    k = 0
-    while True:
-        k += 1
-        r2 = reached.reshape(shape2 + (nb,))
-        grown = _dilate(r2).reshape(geo.size, nb) & mask
-        new = grown & ~reached
-        hit = np.flatnonzero(new)
-        if hit.size == 0:
-            return dist
-        reached = grown
-        bits = np.unpackbits(new.ravel()[hit][:, None], axis=1)
-        which, bit = np.nonzero(bits)
-        byte = hit[which]
-        dist[(byte % nb) * 8 + bit, byte // nb] = k
+    flat index: int16 (S, size), INF where unreachable (compiled: :mod:`swarm.route_kernels`)."""
+    return route_kernels.bfs_fields(geo.passable, geo.stride, np.asarray(sources, dtype=np.int64), INF)
 
 
 # --------------------------------------------------------------------------- viewpoint sets
@@ -231,19 +206,20 @@ def viewpoint_sets(geo: Geometry, kinds: tuple[str, ...], min_run: int = 3) -> l
 class RouteSearch:
     """Min-makespan open routes over nodes 0..N-1 (the robots' starts) and N.. (viewpoints).
 
-    Distances come as a matrix of moves. Moves are evaluated in numpy over all positions at once;
-    ``evals`` counts the candidate positions looked at, and the search stops at ``budget`` of
-    them (a work cap rather than a clock, so the result never depends on the machine).
-    Acceptance: see :meth:`_delta`.
+    Distances come as a matrix of moves. The local search (2-opt, or-opt, 2-opt*: compiled, in
+    :mod:`swarm.route_kernels`) weighs every position of a move at once; ``evals`` counts the
+    candidate positions looked at, and the search stops at ``budget`` of them (a work cap rather
+    than a clock, so the result never depends on the machine). Acceptance: see
+    :func:`swarm.route_kernels.delta`.
     """
 
     def __init__(self, matrix: np.ndarray, robots: int, budget: int, max_segment: int = 3) -> None:
-        self.M = np.asarray(matrix, dtype=np.int64)
+        self.M = np.ascontiguousarray(matrix, dtype=np.int64)
         self.n = robots
         self.budget = budget
         self.evals = 0
         self.max_segment = max_segment
-        self.offsets = np.zeros(robots)  # added to each route's length in the objective (see _delta)
+        self.offsets = np.zeros(robots)  # added to each route's length in the objective
 
     def length(self, i: int, route: list[int]) -> int:
         if not route:
@@ -273,172 +249,17 @@ class RouteSearch:
             free[here] = False
         return route
 
-    # ---- moves
-    def two_opt(self, i: int, route: list[int]) -> bool:
-        """2-opt on one open route (start fixed, end free), best reversal per position; in place."""
-        M = self.M
-        seq = np.asarray([i] + route)
-        n = len(seq)
-        improved = False
-        k = 1
-        while k < n - 1 and self.evals < self.budget:
-            a, b = seq[k - 1], seq[k]
-            js = np.arange(k + 1, n)
-            c = seq[js]
-            delta = M[a, c] - M[a, b]
-            inner = js < n - 1
-            d = seq[js[inner] + 1]
-            delta[inner] += M[b, d] - M[c[inner], d]
-            self.evals += len(js)
-            j = int(np.argmin(delta))
-            if delta[j] < 0:
-                seq[k:js[j] + 1] = seq[k:js[j] + 1][::-1].copy()
-                improved = True
-                continue
-            k += 1
-        route[:] = seq[1:].tolist()
-        return improved
-
-    def _delta(self, lengths: list[int], a: int, new_a: np.ndarray, b: np.ndarray, new_b: np.ndarray) -> np.ndarray:
-        """Change of the objective for candidate moves that give route ``a`` the length ``new_a`` and
-        routes ``b`` (``b == a``: none) ``new_b``; +inf where the makespan would grow.
-
-        The objective is sum((L / max L) ** P) with a large P, a smooth stand-in for comparing the
-        sorted lengths: it falls when the longest route gets shorter, or when length moves from a
-        long route to a shorter one without making the longest longer."""
-        off = self.offsets
-        L = np.asarray(lengths, dtype=float) + off
-        top = max(float(L.max()), 1.0)
-        f = lambda x: (np.maximum(np.asarray(x, dtype=float), 0.0) / top) ** self.POWER  # noqa: E731
-        other = b != a
-        new_a = new_a + off[a]
-        new_b = new_b + off[b]
-        delta = f(new_a) - f(L[a]) + np.where(other, f(new_b) - f(L[b]), 0.0)
-        worse = (np.maximum(new_a, np.where(other, new_b, -np.inf)) > top)
-        return np.where(worse, np.inf, delta)
-
-    POWER = 12
-
-    def _positions(self, routes: list[list[int]]):
-        """Every route as [start] + viewpoints, concatenated: node, successor (-1 at the end),
-        route, edge length to the successor, and each route's offset."""
-        seqs = [[r] + route for r, route in enumerate(routes)]
-        U = np.fromiter((v for seq in seqs for v in seq), dtype=np.int64)
-        W = np.fromiter((seq[k + 1] if k + 1 < len(seq) else -1 for seq in seqs for k in range(len(seq))),
-                        dtype=np.int64)
-        R = np.fromiter((r for r, seq in enumerate(seqs) for _ in seq), dtype=np.int64)
-        E = np.where(W >= 0, self.M[U, np.maximum(W, 0)], 0)
-        offsets = np.cumsum([0] + [len(seq) for seq in seqs])[:-1]
-        return U, W, R, E, offsets
-
-    def or_opt(self, routes: list[list[int]], lengths: list[int], a: int) -> bool:
-        """Relocate a segment of 1..max_segment viewpoints of route ``a`` (maybe reversed) to the
-        best position of any route, every size, direction and position evaluated at once;
-        repeated along the route."""
-        M = self.M
-        improved = False
-        i = 0
-        U, W, R, E, off = self._positions(routes)
-        while i < len(routes[a]) and self.evals < self.budget:
-            ra = routes[a]
-            seqa = [a] + ra
-            sizes = list(range(1, min(self.max_segment, len(ra) - i) + 1))
-            xs, ys, gains, inners, rows = [], [], [], [], []
-            for size in sizes:
-                seg = seqa[i + 1:i + 1 + size]
-                p = seqa[i]
-                nx = seqa[i + 1 + size] if i + 1 + size < len(seqa) else None
-                gain = int(M[p, seg[0]] + ((M[seg[-1], nx] - M[p, nx]) if nx is not None else 0))
-                inner = int(sum(M[seg[k], seg[k + 1]] for k in range(size - 1)))
-                for rev in (False, True):
-                    x, y = (seg[-1], seg[0]) if rev else (seg[0], seg[-1])
-                    xs.append(x), ys.append(y), gains.append(gain), inners.append(inner), rows.append((size, rev))
-            x, y = np.array(xs)[:, None], np.array(ys)[:, None]
-            gain, inner = np.array(gains)[:, None], np.array(inners)[:, None]
-            cost = M[U[None, :], x] + np.where(W >= 0, M[y, np.maximum(W, 0)[None, :]] - E, 0)
-            intra = (R == a)[None, :]
-            new_a = np.where(intra, lengths[a] - gain + cost, lengths[a] - gain - inner)
-            new_b = np.asarray(lengths)[R][None, :] + inner + cost
-            delta = self._delta(lengths, a, new_a, np.broadcast_to(R, cost.shape), new_b)
-            for k, (size, _) in enumerate(rows):
-                delta[k, off[a] + i:off[a] + i + size + 1] = np.inf  # edges touching the segment
-            self.evals += delta.size
-            flat = int(np.argmin(delta))
-            k, q = divmod(flat, delta.shape[1])
-            if not delta[k, q] < -1e-12:
-                i += 1
-                continue
-            size, rev = rows[k]
-            b, j = int(R[q]), int(q - off[R[q]])  # insert after position j of [b] + routes[b]
-            piece = ra[i:i + size]
-            piece = piece[::-1] if rev else piece
-            if b == a:
-                rest = seqa[:i + 1] + seqa[i + 1 + size:]
-                if j > i:
-                    j -= size
-                rest[j + 1:j + 1] = piece
-                routes[a] = rest[1:]
-                lengths[a] = self.length(a, routes[a])
-            else:
-                del ra[i:i + size]
-                routes[b][j:j] = piece
-                lengths[a], lengths[b] = int(new_a[k, q]), int(new_b[k, q])
-            improved = True
-            U, W, R, E, off = self._positions(routes)
-        return improved
-
-    def two_opt_star(self, routes: list[list[int]], lengths: list[int], a: int) -> bool:
-        """Exchange the tails of route ``a`` and another route (the best such exchange); in place."""
-        M = self.M
-
-        def parts(r: int):
-            seq = np.asarray([r] + routes[r])
-            edges = M[seq[:-1], seq[1:]] if len(seq) > 1 else np.zeros(0, np.int64)
-            pref = np.concatenate([[0], np.cumsum(edges)])  # length of seq[:k+1]
-            tail = np.concatenate([pref[-1] - pref[1:], [0]])  # inner length of seq[k+1:]
-            nxt = np.concatenate([seq[1:], [-1]])
-            return seq, pref, tail, nxt
-
-        seqa, prefa, taila, nxta = parts(a)
-        best = None
-        for b in range(self.n):
-            if b == a or self.evals >= self.budget:
-                continue
-            seqb, prefb, tailb, nxtb = parts(b)
-            ab = np.where(nxtb[None, :] >= 0, M[seqa[:, None], np.maximum(nxtb, 0)[None, :]], 0)
-            ba = np.where(nxta[:, None] >= 0, M[np.maximum(nxta, 0)[:, None], seqb[None, :]], 0)
-            la = (prefa[:, None] + ab + tailb[None, :]).ravel()
-            lb = (prefb[None, :] + ba + taila[:, None]).ravel()
-            self.evals += la.size
-            delta = self._delta(lengths, a, la, np.full(la.size, b), lb)
-            q = int(np.argmin(delta))
-            if delta[q] < -1e-12 and (best is None or delta[q] < best[0]):
-                i, j = divmod(q, len(seqb))
-                best = (float(delta[q]), b, i, j, int(la[q]), int(lb[q]))
-        if best is None:
-            return False
-        _, b, i, j, la, lb = best
-        ra, rb = routes[a], routes[b]
-        routes[a], routes[b] = ra[:i] + rb[j:], rb[:j] + ra[i:]
-        lengths[a], lengths[b] = la, lb
-        return True
-
     def solve(self, routes: list[list[int]] | None = None) -> list[list[int]]:
+        """Improve ``routes`` (None: :meth:`construct` them) until no move helps or the work cap."""
         routes = routes if routes is not None else self.construct()
-        lengths = [self.length(i, r) for i, r in enumerate(routes)]
-        improved = True
-        while improved and self.evals < self.budget:
-            improved = False
-            for a in sorted(range(self.n), key=lambda r: (-lengths[r], r)):
-                if self.two_opt(a, routes[a]):
-                    lengths[a] = self.length(a, routes[a])
-                    improved = True
-            for a in sorted(range(self.n), key=lambda r: (-lengths[r], r)):
-                improved |= self.or_opt(routes, lengths, a)
-            if self.n > 1:
-                for a in sorted(range(self.n), key=lambda r: (-lengths[r], r)):
-                    improved |= self.two_opt_star(routes, lengths, a)
-        return routes
+        table = np.zeros((self.n, max(len(self.M), 1)), np.int64)
+        counts = np.array([len(r) for r in routes], np.int64)
+        for i, r in enumerate(routes):
+            table[i, :len(r)] = r
+        work = np.array([self.evals], np.int64)
+        route_kernels.search(self.M, table, counts, self.offsets, self.max_segment, work, self.budget)
+        self.evals = int(work[0])
+        return [table[i, :counts[i]].tolist() for i in range(self.n)]
 
 
 def split_tour(M: np.ndarray, n: int, tour: list[int]) -> list[list[int]]:

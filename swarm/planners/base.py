@@ -76,6 +76,11 @@ class Planner(ABC):
     def __init__(self, config: PlannerConfig | None = None) -> None:
         self.config = config or PlannerConfig()
 
+    @classmethod
+    def prepare(cls) -> None:
+        """One-off work before a swarm starts (binswarm: compiling its kernels into the on-disk
+        cache), done once by the supervisor so that the robot processes do not each do it."""
+
     def begin_step(self, token: Token, ctx: DecisionContext) -> None:
         """Called by the first robot of a step's order, before it decides."""
 

@@ -79,6 +79,7 @@ from typing import Any
 
 import numpy as np
 
+from swarm import route_kernels
 from swarm.cooperation import Token
 from swarm.planners.base import Decision, DecisionContext, Planner, parse_options
 from swarm.planners.frontier import (FrontierPlanner, Goal, PaddedGrid, Search, first_move,
@@ -369,6 +370,11 @@ class BinswarmPlanner(Planner):
         super().__init__(config)
         self.params = BinswarmParams.from_options(self.config.options)
         self._frontier = FrontierPlanner(self.config)
+        self.prepare()  # compile the kernels or load them from the cache now, not inside a decision
+
+    @classmethod
+    def prepare(cls) -> None:
+        route_kernels.warm_up()
 
     def _routing(self, ctx: DecisionContext) -> bool:
         return ctx.belief.searched.size <= self.params.max_cells

@@ -1,0 +1,75 @@
+"""The compiled local search: it only ever improves routes, keeps every viewpoint exactly once,
+respects its work cap and is deterministic (the swarm's paths depend on that)."""
+
+from __future__ import annotations
+
+import numpy as np
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from swarm import route_kernels
+from swarm.routing import RouteSearch
+
+
+def chebyshev(points: np.ndarray) -> np.ndarray:
+    """Moves between cells of an open 8-connected grid."""
+    return np.abs(points[:, None, :] - points[None, :, :]).max(axis=2).astype(np.int64)
+
+
+@st.composite
+def problems(draw):
+    robots = draw(st.integers(1, 4))
+    viewpoints = draw(st.integers(0, 25))
+    seed = draw(st.integers(0, 2 ** 31))
+    rng = np.random.default_rng(seed)
+    points = rng.integers(0, 30, size=(robots + viewpoints, 2))
+    owner = rng.integers(0, robots, size=viewpoints)
+    routes = [[robots + k for k in rng.permutation(np.flatnonzero(owner == r)).tolist()] for r in range(robots)]
+    return chebyshev(points), robots, routes
+
+
+def lengths(M: np.ndarray, routes: list[list[int]]) -> list[int]:
+    return [int(sum(M[a, b] for a, b in zip([i] + r[:-1], r))) for i, r in enumerate(routes)]
+
+
+@settings(max_examples=150, deadline=None)
+@given(problems(), st.sampled_from([0, 50, 2_000, 100_000]))
+def test_search_improves_keeps_every_viewpoint_and_is_deterministic(problem, budget):
+    M, robots, routes = problem
+    before = lengths(M, routes)
+    search = RouteSearch(M, robots, budget)
+    out = search.solve([list(r) for r in routes])
+    assert sorted(v for r in out for v in r) == sorted(v for r in routes for v in r)
+    after = lengths(M, out)
+    assert max(after, default=0) <= max(before, default=0)
+    assert sorted(after, reverse=True) <= sorted(before, reverse=True)  # the sorted lengths never get worse
+    again = RouteSearch(M, robots, budget)
+    assert again.solve([list(r) for r in routes]) == out and again.evals == search.evals
+    if budget == 0:
+        assert out == routes  # no work allowed: nothing moves
+
+
+def test_search_untangles_a_crossed_route():
+    # one robot at 0, viewpoints along a line visited out of order: 2-opt / or-opt put them in order
+    points = np.array([[0, 0]] + [[0, x] for x in (5, 1, 4, 2, 3)])
+    M = chebyshev(points)
+    out = RouteSearch(M, 1, 10_000).solve([[1, 2, 3, 4, 5]])
+    assert lengths(M, out) == [5]
+    assert out == [[2, 4, 5, 3, 1]]
+
+
+def test_two_robots_split_the_work():
+    # both robots start at the left end; 10 viewpoints in two far clusters: one cluster each
+    points = np.array([[0, 0], [0, 0]] + [[0, 20 + k] for k in range(5)] + [[20 + k, 0] for k in range(5)])
+    M = chebyshev(points)
+    out = RouteSearch(M, 2, 100_000).solve([list(range(2, 12)), []])
+    assert sorted(lengths(M, out)) == [24, 24]
+
+
+def test_fields_are_breadth_first_moves_around_walls():
+    # 5x5 padded map: a wall in the middle column with a gap at the bottom
+    free = np.zeros((5, 5), bool)
+    free[1:4, 1:4] = True
+    free[1:3, 2] = False
+    d = route_kernels.bfs_fields(free.ravel(), 5, np.array([6], np.int64), 30000)[0].reshape(5, 5)
+    assert d[1, 1] == 0 and d[2, 1] == 1 and d[3, 2] == 2 and d[1, 3] == 4 and d[1, 2] == 30000

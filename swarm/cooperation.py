@@ -37,7 +37,7 @@ def decision_order(positions: np.ndarray, seed: int, step: int, alive: np.ndarra
     ids = [i for i in range(len(positions)) if alive is None or alive[i]]
     if not ids:
         return []
-    first = ids[_first_draw(seed, step, len(ids))]
+    first = ids[first_in_order(seed, step, len(ids))]
     order = [first]
     rest = [i for i in ids if i != first]
     pos = [(int(r), int(c)) for r, c in np.asarray(positions).tolist()]
@@ -50,9 +50,10 @@ def decision_order(positions: np.ndarray, seed: int, step: int, alive: np.ndarra
 
 
 @lru_cache(maxsize=4096)
-def _first_draw(seed: int, step: int, count: int) -> int:
-    """The seeded random first robot's place among ``count`` ordered ids (cached: rehearsals and
-    every robot of a step ask for the same draw, and making a generator costs ~20 us)."""
+def first_in_order(seed: int, step: int, count: int) -> int:
+    """Algorithm 4's seeded random first robot: its place among the ``count`` ids to order (cached:
+    every robot of a step and every rehearsal of a plan ask for the same draw, and making a
+    generator costs ~20 us)."""
     return int(rng_for(seed, step, -1, Purpose.ORDER).integers(count))
 
 

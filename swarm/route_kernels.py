@@ -1,10 +1,14 @@
-"""Compiled inner loops of :mod:`swarm.routing`: the distance fields and the route local search.
+"""Compiled inner loops of :mod:`swarm.routing`: the distance fields, the route local search and
+the rehearsal of a plan.
 
-Why compiled: a binswarm re-plan on a 40x40 map spends most of its time in these two loops
-(about 20 ms of breadth-first search and 14 ms of local search with numpy, per re-plan), which
-kept its decisions above 1 ms per robot step. numba runs the same steps as plain loops. The
-results are exactly those of the numpy versions they replaced (same moves in the same order, the
-same ties, the same work cap), so plans and paths did not change.
+Why compiled: a binswarm re-plan on a 40x40 map spent most of its time in these loops (with
+numpy, per re-plan: about 20 ms of breadth-first search, 14 ms of local search, 5 ms per
+rehearsal), which kept its decisions near 3 ms per robot step. numba runs the same steps as plain
+loops: the same moves in the same order with the same ties and work cap, so the plans and paths
+are those of the numpy versions they replaced (one tie in 36 test runs fell the other way: numpy's
+vectorised ``pow`` and the scalar one differ in the last bit). The rehearsal plays the rules of
+:meth:`swarm.routing.Plan.step` and :func:`swarm.cooperation.decision_order`;
+tests/swarm/test_route_kernels.py checks it against them.
 
 Compilation is cached on disk (``cache=True``) and :func:`warm_up` triggers it, so a robot
 process compiles (or loads the cache) once, at start-up, not inside a timed decision.
@@ -292,6 +296,165 @@ def search(M: np.ndarray, rt: np.ndarray, cnt: np.ndarray, offsets: np.ndarray, 
                 improved |= two_opt_star(M, rt, cnt, lengths, offsets, a, work, budget)
 
 
+# --------------------------------------------------------------------------- rehearsal
+
+
+@njit(cache=True)
+def _gain(need: np.ndarray, searched: np.ndarray, window: np.ndarray, cell: int) -> int:
+    g = 0
+    for w in window:
+        if need[cell + w] and not searched[cell + w]:
+            g += 1
+    return g
+
+
+@njit(cache=True)
+def _pending(p: int, searched: np.ndarray, cells: np.ndarray, cell_start: np.ndarray) -> bool:
+    """Whether route position ``p``'s viewpoint still has an assigned cell to sense."""
+    for k in range(cell_start[p], cell_start[p + 1]):
+        if not searched[cells[k]]:
+            return True
+    return False
+
+
+@njit(cache=True)
+def _help_target(robot: int, here: int, searched: np.ndarray, positions: np.ndarray, flat: np.ndarray,
+                 route_of: np.ndarray, rows: np.ndarray, cells: np.ndarray, cell_start: np.ndarray,
+                 dist: np.ndarray, help_others: bool) -> int:
+    """:meth:`swarm.routing.Plan.help_target` (-1: none)."""
+    best, best_ahead, best_mine = -1, 0, 0
+    prev_owner, prev_v, eta = -1, -1, 0
+    for p in range(flat.size):
+        if route_of[p] == robot or not _pending(p, searched, cells, cell_start):
+            continue
+        v, owner = flat[p], route_of[p]
+        mine = np.int64(dist[rows[p], here])
+        if help_others:
+            # the owner's arrival: from its position to its first pending viewpoint, then leg by leg
+            src = positions[owner] if owner != prev_owner else prev_v
+            eta = (0 if owner != prev_owner else eta) + np.int64(dist[rows[p], src])
+            ahead = eta - mine
+        else:
+            ahead = 0
+        prev_owner, prev_v = owner, v
+        if best < 0 or (-ahead, mine, v) < (-best_ahead, best_mine, best):
+            best, best_ahead, best_mine = v, ahead, mine
+    return best
+
+
+@njit(cache=True)
+def _cleanup_target(here: int, searched: np.ndarray, need: np.ndarray, window: np.ndarray, sources: np.ndarray,
+                    dist: np.ndarray, inf: int) -> int:
+    """:meth:`swarm.routing.Plan.cleanup_target` (-1: none)."""
+    best, best_d = -1, inf + 2
+    for r in range(sources.size):
+        if _gain(need, searched, window, sources[r]) > 0 and dist[r, here] < best_d:
+            best, best_d = sources[r], dist[r, here]
+    return best
+
+
+@njit(cache=True)
+def _order(cells_r: np.ndarray, cells_c: np.ndarray, first: int) -> np.ndarray:
+    """:func:`swarm.cooperation.decision_order` after its seeded first draw."""
+    n = cells_r.size
+    order = np.empty(n, np.int64)
+    used = np.zeros(n, np.bool_)
+    order[0] = first
+    used[first] = True
+    for k in range(1, n):
+        last = order[k - 1]
+        best, best_d = -1, 0
+        for i in range(n):
+            if used[i]:
+                continue
+            d = (cells_r[i] - cells_r[last]) ** 2 + (cells_c[i] - cells_c[last]) ** 2
+            if best < 0 or d < best_d:
+                best, best_d = i, d
+        order[k] = best
+        used[best] = True
+    return order
+
+
+@njit(cache=True)
+def rehearse(passable: np.ndarray, need: np.ndarray, moves: np.ndarray, window: np.ndarray, stride: int,
+             route_start: np.ndarray, flat: np.ndarray, route_of: np.ndarray, rows: np.ndarray,
+             cells: np.ndarray, cell_start: np.ndarray, dist: np.ndarray, row_of: np.ndarray,
+             sources: np.ndarray, help_others: bool, inf: int, firsts: np.ndarray,
+             searched: np.ndarray, pos: np.ndarray):
+    """:func:`swarm.routing.rehearse` for ``firsts.size`` steps (``firsts``: each step's seeded
+    first robot); ``searched`` and ``pos`` are updated in place. Returns (the cells to cover
+    searched after each step, the steps played + 1 entries of it, each robot's route-done step
+    or -1)."""
+    n = pos.size
+    total = 0
+    for c in range(need.size):
+        if need[c]:
+            total += 1
+    curve = np.zeros(firsts.size + 1, np.int64)
+    for c in range(need.size):
+        if need[c] and searched[c]:
+            curve[0] += 1
+    nxt = np.zeros(n, np.int64)
+    finish = np.full(n, -1, np.int64)
+    decided = np.empty(n, np.int64)
+    done = np.zeros(n, np.bool_)
+    cr = np.empty(n, np.int64)
+    cc = np.empty(n, np.int64)
+    played = 0
+    for k in range(firsts.size):
+        if curve[k] >= total:
+            break
+        for i in range(n):
+            cr[i], cc[i] = pos[i] // stride, pos[i] % stride
+        done[:] = False
+        for rid in _order(cr, cc, firsts[k]):
+            here = pos[rid]
+            # legal: not into an obstacle or off the map, not into the next cell of a robot decided
+            # before, nor the cell of one deciding later
+            legal = np.zeros(moves.size, np.bool_)
+            for h in range(moves.size):
+                c = here + moves[h]
+                legal[h] = passable[c]
+                for j in range(n):
+                    if j != rid and ((done[j] and decided[j] == c) or (not done[j] and pos[j] == c)):
+                        legal[h] = False
+            heading, best_d, best_g = -1, 0, 0
+            nr = route_start[rid + 1] - route_start[rid]
+            if legal.any():
+                while nxt[rid] < nr and not _pending(route_start[rid] + nxt[rid], searched, cells, cell_start):
+                    nxt[rid] += 1
+                if nxt[rid] < nr:
+                    target = flat[route_start[rid] + nxt[rid]]
+                else:
+                    target = _help_target(rid, here, searched, pos, flat, route_of, rows, cells, cell_start, dist,
+                                          help_others)
+                    if target < 0:
+                        target = _cleanup_target(here, searched, need, window, sources, dist, inf)
+                for h in range(moves.size):
+                    if not legal[h]:
+                        continue
+                    c = here + moves[h]
+                    d = dist[row_of[target], c] if target >= 0 else 0
+                    g = _gain(need, searched, window, c)
+                    if heading < 0 or d < best_d or (d == best_d and g > best_g):
+                        heading, best_d, best_g = h, d, g
+            if finish[rid] < 0 and nxt[rid] >= nr:
+                finish[rid] = k
+            decided[rid] = here if heading < 0 else here + moves[heading]
+            done[rid] = True
+        for rid in range(n):
+            pos[rid] = decided[rid]
+            for w in window:
+                searched[pos[rid] + w] = True
+        count = 0
+        for c in range(need.size):
+            if need[c] and searched[c]:
+                count += 1
+        curve[k + 1] = count
+        played = k + 1
+    return curve[:played + 1], finish
+
+
 def warm_up() -> None:
     """Compile (or load from the cache) every kernel on a tiny problem."""
     passable = np.zeros(16, np.bool_)
@@ -300,3 +463,9 @@ def warm_up() -> None:
     M = np.array([[0, 1, 2, 3], [1, 0, 1, 2], [2, 1, 0, 1], [3, 2, 1, 0]], np.int64)
     rt = np.array([[2, 3], [0, 0]], np.int64)
     search(M, rt, np.array([2, 0], np.int64), np.zeros(2), 3, np.zeros(1, np.int64), 1000)
+    none = np.zeros(0, np.int64)
+    moves = np.array([-4, -3, -2, -1, 1, 2, 3, 4], np.int64)
+    window = np.array([-4, -3, -2, -1, 0, 1, 2, 3, 4], np.int64)
+    rehearse(passable, passable.copy(), moves, window, 3, np.zeros(2, np.int64), none, none, none, none,
+             np.zeros(1, np.int64), np.zeros((1, 16), np.int16), np.full(16, -1, np.int64), np.array([5], np.int64),
+             True, 30000, np.zeros(2, np.int64), np.zeros(16, np.bool_), np.array([5], np.int64))

@@ -27,7 +27,7 @@ from typing import Callable
 import numpy as np
 
 from swarm import route_kernels
-from swarm.cooperation import decision_order
+from swarm.cooperation import first_in_order
 from swarm.geometry import DIRECTIONS, WINDOW
 
 INF = 30000  # distance to an unreachable cell (fits int16)
@@ -341,7 +341,7 @@ class Fields:
 
 class Plan:
     """Routes of viewpoints per robot, each viewpoint's distance field and its assigned cells,
-    and the move rule that both the rehearsal and the real decisions use."""
+    and the move rule the oracle decides by (the compiled rehearsal plays the same rule)."""
 
     def __init__(self, geo: Geometry, routes: list[list[int]], dist: np.ndarray, sources: np.ndarray,
                  help_others: bool) -> None:
@@ -390,6 +390,11 @@ class Plan:
         parts = [self.assigned[int(v)] for v in self._flat]
         self._cells = np.concatenate(parts) if parts else np.zeros(0, np.int64)
         self._owner_pos = np.repeat(np.arange(len(parts)), [len(x) for x in parts])
+        # for the compiled rehearsal: where each route and each position's cells begin, each cell's row
+        self._route_start = np.cumsum([0] + [len(r) for r in self.routes]).astype(np.int64)
+        self._cell_start = np.cumsum([0] + [len(x) for x in parts]).astype(np.int64)
+        self._row_index = np.full(geo.size, -1, np.int64)
+        self._row_index[self.sources] = np.arange(len(self.sources))
 
     def pending_all(self, searched: np.ndarray) -> np.ndarray:
         """pending(v) for every viewpoint of every route, in route order (``self._flat``)."""
@@ -486,40 +491,22 @@ def rehearse(plan: Plan, seed: int, limit: int, start_step: int = 0, searched: n
     On a belief's map (unknown cells free) this is what the robots expect, not what will happen."""
     geo = plan.geo
     n = len(geo.starts)
-    pos = [int(s) for s in (geo.starts if positions is None else positions)]
-    cells = np.array([geo.cell(p) for p in pos], dtype=np.int64)
+    pos = np.array(geo.starts if positions is None else positions, dtype=np.int64)
     if searched is None:
         searched = np.zeros(geo.size, bool)
         for p in pos:
             geo.sense(searched, p)
     else:
         searched = searched.copy()
-    need = geo.need
-    total = int(need.sum())
-    curve = [int((searched & need).sum())]
-    nxt = [0] * n
-    finish: list[int | None] = [None] * n
-    for step in range(start_step, start_step + limit):
-        if curve[-1] >= total:
-            break
-        decided: dict[int, int] = {}
-        for rid in decision_order(cells, seed, step):
-            # swarm.cooperation.legal_moves on flat indices: not into an obstacle or off the map,
-            # not into the next cell of a robot decided before, nor the cell of one deciding later
-            blocked = set(decided.values()) | {pos[j] for j in range(n) if j != rid and j not in decided}
-            around = pos[rid] + geo.moves
-            legal = np.array([bool(geo.passable[c]) and int(c) not in blocked for c in around])
-            heading, nxt[rid] = plan.step(rid, nxt[rid], pos[rid], searched, legal, pos)
-            if finish[rid] is None and nxt[rid] >= len(plan.routes[rid]):
-                finish[rid] = step
-            decided[rid] = pos[rid] if heading is None else int(around[heading])
-        for rid in range(n):
-            pos[rid] = decided[rid]
-            cells[rid] = geo.cell(pos[rid])
-            geo.sense(searched, pos[rid])
-        curve.append(int((searched & need).sum()))
+    firsts = np.array([first_in_order(seed, step, n) for step in range(start_step, start_step + limit)], np.int64)
+    curve, finish = route_kernels.rehearse(
+        geo.passable, geo.need, geo.moves, geo.window, geo.stride, plan._route_start, plan._flat, plan._route_of,
+        plan._rows, plan._cells, plan._cell_start, plan.dist, plan._row_index, plan.sources, plan.help_others,
+        INF, firsts, searched, pos)
+    total = int(geo.need.sum())
+    curve = curve.tolist()
     makespan = next((k for k, c in enumerate(curve) if c >= total), None)
-    return Rehearsal(curve, makespan, [f if f is not None else (makespan or len(curve) - 1) for f in finish])
+    return Rehearsal(curve, makespan, [start_step + int(f) if f >= 0 else (makespan or len(curve) - 1) for f in finish])
 
 
 # --------------------------------------------------------------------------- budget

@@ -73,3 +73,55 @@ def test_fields_are_breadth_first_moves_around_walls():
     free[1:3, 2] = False
     d = route_kernels.bfs_fields(free.ravel(), 5, np.array([6], np.int64), 30000)[0].reshape(5, 5)
     assert d[1, 1] == 0 and d[2, 1] == 1 and d[3, 2] == 2 and d[1, 3] == 4 and d[1, 2] == 30000
+
+
+# --------------------------------------------------------------------------- the compiled rehearsal
+
+
+def played_by_the_rules(plan, seed: int, limit: int, start_step: int, searched: np.ndarray,
+                        positions: list[int]) -> tuple[list[int], list[int | None]]:
+    """The rehearsal written with the swarm's own rules: cooperation.decision_order, the legality
+    of cooperation.legal_moves (on flat indices) and Plan.step, the move rule the oracle decides by."""
+    from swarm.cooperation import decision_order
+
+    geo, n = plan.geo, len(plan.geo.starts)
+    pos, searched = list(positions), searched.copy()
+    curve, nxt, finish = [int((searched & geo.need).sum())], [0] * n, [None] * n
+    for step in range(start_step, start_step + limit):
+        if curve[-1] >= int(geo.need.sum()):
+            break
+        decided: dict[int, int] = {}
+        for rid in decision_order(np.array([geo.cell(p) for p in pos]), seed, step):
+            blocked = set(decided.values()) | {pos[j] for j in range(n) if j != rid and j not in decided}
+            around = pos[rid] + geo.moves
+            legal = np.array([bool(geo.passable[c]) and int(c) not in blocked for c in around])
+            heading, nxt[rid] = plan.step(rid, nxt[rid], pos[rid], searched, legal, pos)
+            if finish[rid] is None and nxt[rid] >= len(plan.routes[rid]):
+                finish[rid] = step
+            decided[rid] = pos[rid] if heading is None else int(around[heading])
+        for rid in range(n):
+            pos[rid] = decided[rid]
+            geo.sense(searched, pos[rid])
+        curve.append(int((searched & geo.need).sum()))
+    return curve, finish
+
+
+@settings(max_examples=12, deadline=None)
+@given(st.integers(0, 10_000), st.integers(2, 5), st.floats(0.0, 0.6), st.booleans())
+def test_the_compiled_rehearsal_plays_the_rules(seed, robots, seen, help_others):
+    from swarm.planners.binswarm import BinswarmParams, candidates
+    from swarm.routing import Geometry, rehearse
+    from world.maps import generate_map
+
+    rng = np.random.default_rng(seed)
+    obstacles = generate_map(16, 16, seed).obstacles
+    free = np.argwhere(~obstacles)
+    starts = free[rng.choice(len(free), robots, replace=False)]
+    searched = rng.random(obstacles.shape) < seen
+    geo = Geometry(obstacles & searched, starts, searched)  # a belief: only sensed obstacles known
+    for plan in candidates(geo, None, True, BinswarmParams(help=help_others)):
+        padded, positions, step = geo.pad(searched), [int(s) for s in geo.starts], int(rng.integers(0, 50))
+        rh = rehearse(plan, seed, 60, step, padded, positions)
+        curve, finish = played_by_the_rules(plan, seed, 60, step, padded, positions)
+        assert rh.curve == curve
+        assert rh.finish == [f if f is not None else (rh.makespan or len(curve) - 1) for f in finish]

@@ -3,16 +3,18 @@ planner share.
 
 A robot senses the 3x3 window of its cell, so covering a map means standing, at some time, on
 a *viewpoint* of every cell: a free cell whose window holds it. This module holds the pure
-pieces (numpy, no I/O, no clocks) of planning that on a grid:
+pieces (numpy and the numba kernels of :mod:`swarm.route_kernels`; no I/O, no clocks) of
+planning that on a grid:
 
 * :class:`Geometry`: a map padded by a wall ring and flattened, the cells reachable from the
   robots and the cells still to cover;
-* :func:`distance_fields`: breadth-first distances from many sources at once (bit-parallel);
+* :func:`distance_fields`: breadth-first distances from every viewpoint (compiled);
 * :func:`viewpoint_sets`: candidate viewpoint sets (greedy set cover; diagonal lanes 5 apart,
   along which every move senses 5 new cells, the maximum);
-* :class:`RouteSearch` and :func:`split_tour`: min-makespan multi-robot routes with local search;
+* :class:`RouteSearch` and :func:`split_tour`: min-makespan multi-robot routes with local search
+  (compiled);
 * :class:`Plan`: routes plus each cell's responsible viewpoint and the move rule;
-* :func:`rehearse`: a plan played out exactly as the simulator runs it;
+* :func:`rehearse`: a plan played out exactly as the simulator runs it (compiled);
 * :func:`trim_to_budget`: routes cut to a step budget, keeping the most gain per move.
 
 The oracle plans once on the true map (see its module docstring for the full recipe); binswarm

@@ -37,7 +37,7 @@ The plan (computed once, in ``bind_ground_truth``)
    Redundant viewpoints (every cell of the window covered by another one) are then pruned.
 3. **Routes**: viewpoints are assigned to robots and ordered to minimise the makespan (the
    longest route, in moves, with breadth-first distances on the 8-connected free grid, corner
-   cutting allowed as the robots move; all distances come from one bit-parallel BFS). A single
+   cutting allowed as the robots move; one breadth-first search per viewpoint, compiled). A single
    route through every viewpoint is built first (nearest neighbour, then the local search below)
    and cut into N consecutive arcs, one per robot, minimising the longest start-to-arc plus arc
    length (:func:`split_tour`). Local search then improves the N routes: 2-opt within a route,
@@ -45,8 +45,11 @@ The plan (computed once, in ``bind_ground_truth``)
    and exchange of two routes' tails (2-opt*). A move is taken when it does not lengthen the
    longest route and lowers ``sum((L / max L) ** 12)`` over the route lengths (a smooth stand-in
    for comparing the sorted lengths). The search stops after ``search_work`` candidate
-   positions (a work cap, not a clock: the plan is the same on any machine and under any load;
-   about 0.1 s per 20x20 and 0.4 s per 40x40 instance on this project's machine).
+   positions (a work cap, not a clock: the plan is the same on any machine and under any load).
+   The search is compiled (:mod:`swarm.route_kernels`): a whole plan takes about 0.03 s per
+   20x20 and 0.2 s per 40x40 instance on this project's machine. The cap (3 million) is where
+   more work stopped paying: on the first 12 40x40 bench instances the median makespan is 133
+   at 1 million, 129 at 3 and at 10 million.
 4. **Responsibilities**: every cell to cover is assigned to the viewpoint that covers it first
    in the plan's time (route distance); a viewpoint whose assigned cells are all searched is
    skipped, which keeps coverage complete (each cell's viewpoint is either visited or its cells
@@ -108,7 +111,7 @@ class OracleParams:
     """Knobs; override with ``PlannerConfig(options={"oracle": {...}})``."""
 
     viewpoints: str = "greedy,lanes"  # candidate viewpoint sets: greedy and/or lanes
-    search_work: int = 1_000_000  # candidate positions the local search may look at per plan (a work cap)
+    search_work: int = 3_000_000  # candidate positions the local search may look at per plan (a work cap)
     budget_aware: bool = True  # when the budget is shorter than the makespan, maximise coverage by the budget
     help: bool = True  # a robot whose route is done goes for other robots' pending viewpoints
     rebalance: int = 2  # re-balance the best plan by its rehearsed finishing times, at most this often

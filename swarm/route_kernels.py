@@ -1,9 +1,10 @@
-"""Compiled inner loops of :mod:`swarm.routing`: the distance fields, the route local search and
-the rehearsal of a plan.
+"""Compiled inner loops of :mod:`swarm.routing`: the distance fields, the route local search, the
+rehearsal of a plan and the trim of its routes to a step budget.
 
 Why compiled: a binswarm re-plan on a 40x40 map spent most of its time in these loops (with
 numpy, per re-plan: about 20 ms of breadth-first search, 14 ms of local search, 5 ms per
-rehearsal), which kept its decisions near 3 ms per robot step. numba runs the same steps as plain
+rehearsal, and in budget mode 17 ms per trimmed variant), which kept its decisions near 3 ms per
+robot step. numba runs the same steps as plain
 loops: the same moves in the same order with the same ties and work cap, so the plans and paths
 are those of the numpy versions they replaced (one tie in 36 test runs fell the other way: numpy's
 vectorised ``pow`` and the scalar one differ in the last bit). The rehearsal plays the rules of
@@ -455,6 +456,76 @@ def rehearse(passable: np.ndarray, need: np.ndarray, moves: np.ndarray, window: 
     return curve[:played + 1], finish
 
 
+# --------------------------------------------------------------------------- budget
+
+
+@njit(cache=True)
+def _route_len(seq: list, dist: np.ndarray, row_of: np.ndarray) -> int:
+    total = 0
+    for k in range(len(seq) - 1):
+        total += dist[row_of[seq[k]], seq[k + 1]]
+    return total
+
+
+@njit(cache=True)
+def trim(dist: np.ndarray, row_of: np.ndarray, starts: np.ndarray, route_start: np.ndarray, flat: np.ndarray,
+         gains: np.ndarray, budget: int) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`swarm.routing.trim_to_budget` on flat arrays (``gains``: each viewpoint's assigned
+    cells, aligned with ``flat``); returns the trimmed routes as (route_start, flat)."""
+    n = starts.size
+    gain = {}
+    for k in range(flat.size):
+        gain[flat[k]] = gains[k]
+    seqs = []
+    for i in range(n):
+        seq = [starts[i]]
+        for k in range(route_start[i], route_start[i + 1]):
+            seq.append(flat[k])
+        seqs.append(seq)
+    dropped = []
+    for seq in seqs:
+        total = _route_len(seq, dist, row_of)
+        while len(seq) > 1 and total > budget:
+            # removing seq[p + 1]: its two edges go, the shortcut seq[p] -> seq[p + 2] comes;
+            # the least gain per move saved first, then the most saved, then the lowest index
+            best, best_ratio, best_save, best_v = -1, 0.0, 0, 0
+            for p in range(len(seq) - 1):
+                save = np.int64(dist[row_of[seq[p]], seq[p + 1]])
+                if p + 2 < len(seq):
+                    save += dist[row_of[seq[p + 1]], seq[p + 2]] - dist[row_of[seq[p]], seq[p + 2]]
+                ratio = gain[seq[p + 1]] / max(save, 1)
+                v = seq[p + 1]
+                if best < 0 or (ratio, -save, v) < (best_ratio, -best_save, best_v):
+                    best, best_ratio, best_save, best_v = p, ratio, save, v
+            dropped.append(seq.pop(best + 1))
+            total = _route_len(seq, dist, row_of)
+    refill = sorted([(-gain[v], v) for v in dropped])  # the most gain first, then the lowest index
+    lengths = [_route_len(seq, dist, row_of) for seq in seqs]
+    for _, v in refill:
+        r = row_of[v]
+        best_i, best_p, best_add = -1, 0, 0
+        for i in range(n):
+            seq = seqs[i]
+            # inserting v after position p of the route (its start is p = 0)
+            for p in range(len(seq)):
+                add = np.int64(dist[r, seq[p]])
+                if p + 1 < len(seq):
+                    add += dist[r, seq[p + 1]] - dist[row_of[seq[p]], seq[p + 1]]
+                if lengths[i] + add <= budget and (best_i < 0 or (add, i, p) < (best_add, best_i, best_p)):
+                    best_i, best_p, best_add = i, p, add
+        if best_i >= 0:
+            seqs[best_i].insert(best_p + 1, v)
+            lengths[best_i] += best_add
+    out_start = np.zeros(n + 1, np.int64)
+    for i in range(n):
+        out_start[i + 1] = out_start[i] + len(seqs[i]) - 1
+    out = np.empty(out_start[n], np.int64)
+    for i in range(n):
+        for k in range(1, len(seqs[i])):
+            out[out_start[i] + k - 1] = seqs[i][k]
+    return out_start, out
+
+
 def warm_up() -> None:
     """Compile (or load from the cache) every kernel on a tiny problem."""
     passable = np.zeros(16, np.bool_)
@@ -469,3 +540,8 @@ def warm_up() -> None:
     rehearse(passable, passable.copy(), moves, window, 3, np.zeros(2, np.int64), none, none, none, none,
              np.zeros(1, np.int64), np.zeros((1, 16), np.int16), np.full(16, -1, np.int64), np.array([5], np.int64),
              True, 30000, np.zeros(2, np.int64), np.zeros(16, np.bool_), np.array([5], np.int64))
+    row_of = np.full(16, -1, np.int64)
+    row_of[5] = 0
+    row_of[6] = 1
+    trim(np.ones((2, 16), np.int16), row_of, np.array([5], np.int64), np.array([0, 1], np.int64),
+         np.array([6], np.int64), np.array([1], np.int64), 0)

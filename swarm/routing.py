@@ -517,47 +517,12 @@ def rehearse(plan: Plan, seed: int, limit: int, start_step: int = 0, searched: n
 def trim_to_budget(plan: Plan, budget: int) -> list[list[int]]:
     """Routes trimmed to fit ``budget`` moves (by the route distances), dropping the viewpoints
     with the least gain (assigned cells) per move saved first, then refilled with the dropped ones
-    that fit, most gain first, each where it adds the fewest moves."""
-    dist, row_of = plan.dist, plan.row_of
-    gain = {v: len(plan.assigned[v]) for r in plan.routes for v in r}
-    seqs = [[int(s)] + list(r) for s, r in zip(plan.geo.starts, plan.routes)]
-
-    def edges(seq: list[int]) -> np.ndarray:
-        rows = np.array([row_of[x] for x in seq[:-1]], dtype=np.int64)
-        return dist[rows, np.array(seq[1:], dtype=np.int64)].astype(np.int64)
-
-    dropped: list[int] = []
-    for seq in seqs:
-        e = edges(seq)
-        while len(seq) > 1 and e.sum() > budget:
-            arr = np.array(seq, dtype=np.int64)
-            # removing seq[p + 1]: its two edges go, the shortcut seq[p] -> seq[p + 2] comes
-            shortcut = dist[[row_of[x] for x in seq[:-2]], arr[2:]].astype(np.int64)
-            save = e.copy()
-            save[:-1] += e[1:] - shortcut
-            g = np.array([gain[v] for v in seq[1:]], dtype=float)
-            p = int(np.lexsort((arr[1:], -save, g / np.maximum(save, 1)))[0])
-            dropped.append(seq.pop(p + 1))
-            e = edges(seq) if len(seq) > 1 else np.zeros(0, np.int64)
-    dropped.sort(key=lambda v: (-gain[v], v))
-    lengths = [int(edges(seq).sum()) if len(seq) > 1 else 0 for seq in seqs]
-    for v in dropped:
-        row = dist[row_of[v]].astype(np.int64)
-        best = None
-        for i, seq in enumerate(seqs):
-            arr = np.array(seq, dtype=np.int64)
-            e = edges(seq) if len(seq) > 1 else np.zeros(0, np.int64)
-            add = np.concatenate([row[arr[:-1]] + row[arr[1:]] - e, [row[arr[-1]]]])  # after position p
-            fits = np.flatnonzero(lengths[i] + add <= budget)
-            if fits.size:
-                p = int(fits[np.argmin(add[fits])])
-                if best is None or (int(add[p]), i, p) < best:
-                    best = (int(add[p]), i, p)
-        if best is not None:
-            add, i, p = best
-            seqs[i].insert(p + 1, v)
-            lengths[i] += add
-    return [seq[1:] for seq in seqs]
+    that fit, most gain first, each where it adds the fewest moves (compiled:
+    :func:`swarm.route_kernels.trim`)."""
+    gains = np.diff(plan._cell_start)  # assigned cells of each route position's viewpoint
+    start, flat = route_kernels.trim(plan.dist, plan._row_index, plan.geo.starts, plan._route_start, plan._flat,
+                                     gains, int(budget))
+    return [flat[start[i]:start[i + 1]].tolist() for i in range(len(plan.routes))]
 
 
 def best_by_budget(candidates: list[tuple[Plan, Rehearsal]], budget: int, slacks: tuple[float, ...],

@@ -125,3 +125,26 @@ def test_the_compiled_rehearsal_plays_the_rules(seed, robots, seen, help_others)
         curve, finish = played_by_the_rules(plan, seed, 60, step, padded, positions)
         assert rh.curve == curve
         assert rh.finish == [f if f is not None else (rh.makespan or len(curve) - 1) for f in finish]
+
+
+@settings(max_examples=15, deadline=None)
+@given(st.integers(0, 10_000), st.integers(1, 4), st.integers(0, 60))
+def test_trimmed_routes_fit_the_budget_and_keep_only_planned_viewpoints(seed, robots, budget):
+    from swarm.planners.binswarm import BinswarmParams, candidates
+    from swarm.routing import Geometry, trim_to_budget
+    from world.maps import generate_map
+
+    rng = np.random.default_rng(seed)
+    obstacles = generate_map(16, 16, seed).obstacles
+    free = np.argwhere(~obstacles)
+    geo = Geometry(obstacles, free[rng.choice(len(free), robots, replace=False)])
+    plan = candidates(geo, None, True, BinswarmParams())[0]
+    trimmed = trim_to_budget(plan, budget)
+    planned = [v for r in plan.routes for v in r]
+    kept = [v for r in trimmed for v in r]
+    assert len(kept) == len(set(kept)) and set(kept) <= set(planned)
+    lengths = [sum(plan.leg(a, b) for a, b in zip([int(s)] + r[:-1], r)) for s, r in zip(geo.starts, trimmed)]
+    assert max(lengths) <= budget
+    full = [sum(plan.leg(a, b) for a, b in zip([int(s)] + r[:-1], r)) for s, r in zip(geo.starts, plan.routes)]
+    if max(full) <= budget:
+        assert trimmed == plan.routes  # nothing to trim

@@ -164,3 +164,17 @@ def test_an_absent_robot_gets_no_viewpoints():
         covered[v + geo.window] = True
     covered[geo.starts[:, None] + geo.window[None, :]] = True
     assert not (geo.need & ~covered).any()
+
+
+def test_prepare_compiles_the_kernels_in_a_fresh_process():
+    """What the supervisor calls before starting the robots: afterwards the kernels are in the
+    on-disk cache, so a robot process loads them instead of compiling (seconds) mid-run."""
+    import subprocess
+    import sys
+
+    code = ("from swarm.planners import planner_class; from swarm import route_kernels as K; "
+            "planner_class('binswarm').prepare(); planner_class('proposed').prepare(); "
+            "print(all(len(getattr(K, f).signatures) == 1 for f in ('bfs_fields', 'search', 'rehearse', 'trim')))")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.strip() == "True"

@@ -363,8 +363,8 @@ def build_parser() -> Parser:
                    help="start no robots: wait for `swarm robot --connect ... --run RUN --id K` from anywhere")
     p.add_argument("--run", default=None, metavar="RUN", help="run id (default: time + random suffix)")
     p.add_argument("--deadline", type=float, default=None, metavar="S",
-                   help="per-step deadline in seconds (default 1; 5 for binswarm, whose re-planning steps take up "
-                        "to a few hundred ms): a robot that misses it stays for that step, and a quarter of it is "
+                   help="per-step deadline in seconds (default 1; 2 for binswarm, whose re-planning steps take up "
+                        "to ~100 ms): a robot that misses it stays for that step, and a quarter of it is "
                         "how long a robot waits for a silent peer before going around it")
     p.add_argument("--join-timeout", type=float, default=60.0, metavar="S",
                    help="how long the world waits for all robots to join (default 60)")

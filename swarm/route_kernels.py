@@ -1,5 +1,5 @@
-"""Compiled inner loops of :mod:`swarm.routing`: the distance fields, the route local search, the
-rehearsal of a plan and the trim of its routes to a step budget.
+"""Compiled inner loops of :mod:`swarm.routing`: the distance fields, the route local search, each
+cell's responsible viewpoint, the rehearsal of a plan and the trim of its routes to a step budget.
 
 Why compiled: a binswarm re-plan on a 40x40 map spent most of its time in these loops (with
 numpy, per re-plan: about 20 ms of breadth-first search, 14 ms of local search, 5 ms per
@@ -297,6 +297,48 @@ def search(M: np.ndarray, rt: np.ndarray, cnt: np.ndarray, offsets: np.ndarray, 
                 improved |= two_opt_star(M, rt, cnt, lengths, offsets, a, work, budget)
 
 
+# --------------------------------------------------------------------------- responsibilities
+
+
+@njit(cache=True)
+def assign(dist: np.ndarray, row_of: np.ndarray, starts: np.ndarray, route_start: np.ndarray, flat: np.ndarray,
+           window: np.ndarray, need: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """:meth:`swarm.routing.Plan.assign`: every cell to cover goes to the viewpoint whose window
+    covers it earliest in route time (ties: the lower flat index). Returns the cells of each route
+    position (``flat[p]``) in ascending order, concatenated, and where each position's begin."""
+    size = need.size
+    when = np.full(size, np.iinfo(np.int64).max, np.int64)
+    owner = np.full(size, -1, np.int64)
+    for i in range(starts.size):
+        t, prev = 0, starts[i]
+        for k in range(route_start[i], route_start[i + 1]):
+            v = flat[k]
+            t += dist[row_of[prev], v]
+            prev = v
+            for w in window:
+                c = v + w
+                if when[c] > t or (when[c] == t and owner[c] > v):
+                    when[c] = t
+                    owner[c] = v
+    position = np.full(size, -1, np.int64)
+    for p in range(flat.size):
+        position[flat[p]] = p
+    cell_start = np.zeros(flat.size + 1, np.int64)
+    for c in range(size):
+        if need[c] and owner[c] >= 0:
+            cell_start[position[owner[c]] + 1] += 1
+    for p in range(flat.size):
+        cell_start[p + 1] += cell_start[p]
+    cells = np.empty(cell_start[flat.size], np.int64)
+    fill = cell_start[:-1].copy()
+    for c in range(size):
+        if need[c] and owner[c] >= 0:
+            q = position[owner[c]]
+            cells[fill[q]] = c
+            fill[q] += 1
+    return cells, cell_start
+
+
 # --------------------------------------------------------------------------- rehearsal
 
 
@@ -545,3 +587,5 @@ def warm_up() -> None:
     row_of[6] = 1
     trim(np.ones((2, 16), np.int16), row_of, np.array([5], np.int64), np.array([0, 1], np.int64),
          np.array([6], np.int64), np.array([1], np.int64), 0)
+    assign(np.ones((2, 16), np.int16), row_of, np.array([5], np.int64), np.array([0, 1], np.int64),
+           np.array([6], np.int64), window, passable)

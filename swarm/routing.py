@@ -363,40 +363,22 @@ class Plan:
         return int(self.dist[self.row_of[a], b])
 
     def assign(self) -> None:
-        """Each cell to cover goes to the viewpoint whose window covers it earliest in route time."""
+        """Each cell to cover goes to the viewpoint whose window covers it earliest in route time
+        (compiled: :func:`swarm.route_kernels.assign`)."""
         geo = self.geo
-        when = np.full(geo.size, np.inf)
-        owner = np.full(geo.size, -1, np.int64)
-        for i, route in enumerate(self.routes):
-            t, prev = 0, int(geo.starts[i])
-            for v in route:
-                t += self.leg(prev, v)
-                prev = v
-                cells = v + geo.window
-                better = (when[cells] > t) | ((when[cells] == t) & (owner[cells] > v))
-                when[cells[better]] = t
-                owner[cells[better]] = v
-        owner[~geo.need] = -1
-        cells = np.flatnonzero(owner >= 0)
-        self.assigned = {v: np.zeros(0, np.int64) for r in self.routes for v in r}
-        if cells.size:
-            order = np.argsort(owner[cells], kind="stable")
-            cells = cells[order]
-            vs, starts = np.unique(owner[cells], return_index=True)
-            for v, part in zip(vs.tolist(), np.split(cells, starts[1:])):
-                self.assigned[v] = part
-        # for pending_all: every route's viewpoints in order, their cells concatenated
+        # every route's viewpoints in order, the route of each, each source's row, where routes begin
         self._flat = np.array([v for r in self.routes for v in r], dtype=np.int64)
-        self._route_of = np.array([i for i, r in enumerate(self.routes) for _ in r], dtype=np.int64)
-        self._rows = np.array([self.row_of[int(v)] for v in self._flat], dtype=np.int64)
-        parts = [self.assigned[int(v)] for v in self._flat]
-        self._cells = np.concatenate(parts) if parts else np.zeros(0, np.int64)
-        self._owner_pos = np.repeat(np.arange(len(parts)), [len(x) for x in parts])
-        # for the compiled rehearsal: where each route and each position's cells begin, each cell's row
         self._route_start = np.cumsum([0] + [len(r) for r in self.routes]).astype(np.int64)
-        self._cell_start = np.cumsum([0] + [len(x) for x in parts]).astype(np.int64)
+        self._route_of = np.repeat(np.arange(len(self.routes)), np.diff(self._route_start))
         self._row_index = np.full(geo.size, -1, np.int64)
         self._row_index[self.sources] = np.arange(len(self.sources))
+        self._rows = self._row_index[self._flat]
+        # each position's assigned cells, concatenated (for pending_all and the compiled rehearsal)
+        self._cells, self._cell_start = route_kernels.assign(self.dist, self._row_index, geo.starts,
+                                                             self._route_start, self._flat, geo.window, geo.need)
+        self._owner_pos = np.repeat(np.arange(len(self._flat)), np.diff(self._cell_start))
+        self.assigned = {int(v): self._cells[self._cell_start[p]:self._cell_start[p + 1]]
+                         for p, v in enumerate(self._flat.tolist())}
 
     def pending_all(self, searched: np.ndarray) -> np.ndarray:
         """pending(v) for every viewpoint of every route, in route order (``self._flat``)."""

@@ -148,3 +148,32 @@ def test_trimmed_routes_fit_the_budget_and_keep_only_planned_viewpoints(seed, ro
     full = [sum(plan.leg(a, b) for a, b in zip([int(s)] + r[:-1], r)) for s, r in zip(geo.starts, plan.routes)]
     if max(full) <= budget:
         assert trimmed == plan.routes  # nothing to trim
+
+
+@settings(max_examples=15, deadline=None)
+@given(st.integers(0, 10_000), st.integers(1, 4), st.floats(0.0, 0.6))
+def test_each_cell_goes_to_the_viewpoint_that_covers_it_first(seed, robots, seen):
+    from swarm.planners.binswarm import BinswarmParams, candidates
+    from swarm.routing import Geometry
+    from world.maps import generate_map
+
+    rng = np.random.default_rng(seed)
+    obstacles = generate_map(16, 16, seed).obstacles
+    free = np.argwhere(~obstacles)
+    searched = rng.random(obstacles.shape) < seen
+    geo = Geometry(obstacles & searched, free[rng.choice(len(free), robots, replace=False)], searched)
+    plan = candidates(geo, None, True, BinswarmParams())[-1]
+    arrival = {}  # viewpoint -> route time of its visit
+    for s, route in zip(geo.starts, plan.routes):
+        t, prev = 0, int(s)
+        for v in route:
+            t += plan.leg(prev, v)
+            arrival[v], prev = t, v
+    owner = {int(c): v for v, cells in plan.assigned.items() for c in cells.tolist()}
+    assert sum(len(c) for c in plan.assigned.values()) == len(owner)  # no cell assigned twice
+    for c in np.flatnonzero(geo.need).tolist():
+        covering = [v for v in arrival if c - v in set(geo.window.tolist())]
+        if covering:
+            assert owner[c] == min(covering, key=lambda v: (arrival[v], v))
+        else:
+            assert c not in owner

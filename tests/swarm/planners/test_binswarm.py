@@ -174,7 +174,7 @@ def test_prepare_compiles_the_kernels_in_a_fresh_process():
 
     code = ("from swarm.planners import planner_class; from swarm import route_kernels as K; "
             "planner_class('binswarm').prepare(); planner_class('proposed').prepare(); "
-            "print(all(len(getattr(K, f).signatures) == 1 for f in ('bfs_fields', 'search', 'rehearse', 'trim')))")
+            "print(all(len(getattr(K, f).signatures) == 1 for f in ('bfs_fields', 'search', 'rehearse', 'trim', 'assign')))")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
     assert out.returncode == 0, out.stderr
     assert out.stdout.strip() == "True"

@@ -4,12 +4,12 @@ cell's responsible viewpoint, the rehearsal of a plan and the trim of its routes
 Why compiled: a binswarm re-plan on a 40x40 map spent most of its time in these loops (with
 numpy, per re-plan: about 20 ms of breadth-first search, 14 ms of local search, 5 ms per
 rehearsal, and in budget mode 17 ms per trimmed variant), which kept its decisions near 3 ms per
-robot step. numba runs the same steps as plain
-loops: the same moves in the same order with the same ties and work cap, so the plans and paths
-are those of the numpy versions they replaced (one tie in 36 test runs fell the other way: numpy's
-vectorised ``pow`` and the scalar one differ in the last bit). The rehearsal plays the rules of
-:meth:`swarm.routing.Plan.step` and :func:`swarm.cooperation.decision_order`;
-tests/swarm/test_route_kernels.py checks it against them.
+robot step. numba runs the same steps as plain loops: the same moves in the same order with the
+same ties and work cap, so the plans and paths are those of the numpy versions they replaced
+(one tie in 36 test runs fell the other way: numpy's vectorised ``pow`` and the scalar one
+differ in the last bit). The rehearsal plays the rules of :meth:`swarm.routing.Plan.step` and
+:func:`swarm.cooperation.decision_order`; tests/swarm/test_route_kernels.py checks it against
+them, and the other kernels against their invariants.
 
 Compilation is cached on disk (``cache=True``) and :func:`warm_up` triggers it, so a robot
 process compiles (or loads the cache) once, at start-up, not inside a timed decision.

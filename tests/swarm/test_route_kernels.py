@@ -106,11 +106,12 @@ def played_by_the_rules(plan, seed: int, limit: int, start_step: int, searched: 
     return curve, finish
 
 
-@settings(max_examples=12, deadline=None)
-@given(st.integers(0, 10_000), st.integers(2, 5), st.floats(0.0, 0.6), st.booleans())
-def test_the_compiled_rehearsal_plays_the_rules(seed, robots, seen, help_others):
+def belief_plans(seed: int, robots: int, seen: float, params=None):
+    """A generated 16x16 map with a random share ``seen`` of it sensed (only the sensed obstacles
+    known, as in a belief), random starts, and binswarm's fresh plans on it: (geometry, the
+    sensed cells, the plans, the rng)."""
     from swarm.planners.binswarm import BinswarmParams, candidates
-    from swarm.routing import Geometry, rehearse
+    from swarm.routing import Geometry
     from world.maps import generate_map
 
     rng = np.random.default_rng(seed)
@@ -118,8 +119,18 @@ def test_the_compiled_rehearsal_plays_the_rules(seed, robots, seen, help_others)
     free = np.argwhere(~obstacles)
     starts = free[rng.choice(len(free), robots, replace=False)]
     searched = rng.random(obstacles.shape) < seen
-    geo = Geometry(obstacles & searched, starts, searched)  # a belief: only sensed obstacles known
-    for plan in candidates(geo, None, True, BinswarmParams(help=help_others)):
+    geo = Geometry(obstacles & searched, starts, searched)
+    return geo, searched, candidates(geo, None, True, params or BinswarmParams()), rng
+
+
+@settings(max_examples=12, deadline=None)
+@given(st.integers(0, 10_000), st.integers(2, 5), st.floats(0.0, 0.6), st.booleans())
+def test_the_compiled_rehearsal_plays_the_rules(seed, robots, seen, help_others):
+    from swarm.planners.binswarm import BinswarmParams
+    from swarm.routing import rehearse
+
+    geo, searched, plans, rng = belief_plans(seed, robots, seen, BinswarmParams(help=help_others))
+    for plan in plans:
         padded, positions, step = geo.pad(searched), [int(s) for s in geo.starts], int(rng.integers(0, 50))
         rh = rehearse(plan, seed, 60, step, padded, positions)
         curve, finish = played_by_the_rules(plan, seed, 60, step, padded, positions)
@@ -130,15 +141,10 @@ def test_the_compiled_rehearsal_plays_the_rules(seed, robots, seen, help_others)
 @settings(max_examples=15, deadline=None)
 @given(st.integers(0, 10_000), st.integers(1, 4), st.integers(0, 60))
 def test_trimmed_routes_fit_the_budget_and_keep_only_planned_viewpoints(seed, robots, budget):
-    from swarm.planners.binswarm import BinswarmParams, candidates
-    from swarm.routing import Geometry, trim_to_budget
-    from world.maps import generate_map
+    from swarm.routing import trim_to_budget
 
-    rng = np.random.default_rng(seed)
-    obstacles = generate_map(16, 16, seed).obstacles
-    free = np.argwhere(~obstacles)
-    geo = Geometry(obstacles, free[rng.choice(len(free), robots, replace=False)])
-    plan = candidates(geo, None, True, BinswarmParams())[0]
+    geo, _, plans, _ = belief_plans(seed, robots, 0.3)
+    plan = plans[0]
     trimmed = trim_to_budget(plan, budget)
     planned = [v for r in plan.routes for v in r]
     kept = [v for r in trimmed for v in r]
@@ -153,16 +159,8 @@ def test_trimmed_routes_fit_the_budget_and_keep_only_planned_viewpoints(seed, ro
 @settings(max_examples=15, deadline=None)
 @given(st.integers(0, 10_000), st.integers(1, 4), st.floats(0.0, 0.6))
 def test_each_cell_goes_to_the_viewpoint_that_covers_it_first(seed, robots, seen):
-    from swarm.planners.binswarm import BinswarmParams, candidates
-    from swarm.routing import Geometry
-    from world.maps import generate_map
-
-    rng = np.random.default_rng(seed)
-    obstacles = generate_map(16, 16, seed).obstacles
-    free = np.argwhere(~obstacles)
-    searched = rng.random(obstacles.shape) < seen
-    geo = Geometry(obstacles & searched, free[rng.choice(len(free), robots, replace=False)], searched)
-    plan = candidates(geo, None, True, BinswarmParams())[-1]
+    geo, _, plans, _ = belief_plans(seed, robots, seen)
+    plan = plans[-1]
     arrival = {}  # viewpoint -> route time of its visit
     for s, route in zip(geo.starts, plan.routes):
         t, prev = 0, int(s)

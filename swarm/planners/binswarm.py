@@ -67,9 +67,11 @@ Everything is deterministic, so `swarm launch` reproduces `swarm sim`.
 
 Scale
 -----
-Routing needs a distance field per viewpoint: past ``max_cells`` map cells (default 2500,
-a 50x50 map) binswarm falls back to the ``frontier`` planner's decisions (coordinated frontier),
-which stay in the milliseconds on 200x200 maps with 50 robots.
+The routing loops (distance fields, local search, rehearsal, budget trim) are compiled
+(:mod:`swarm.route_kernels`): on 40x40 a re-plan takes about 12 ms and the mean decision,
+re-planning included, stays under 1 ms. Routing needs a distance field per viewpoint: past
+``max_cells`` map cells (default 2500, a 50x50 map) binswarm falls back to the ``frontier``
+planner's decisions (coordinated frontier), about 0.3 ms on 200x200 maps with 50 robots.
 """
 
 from __future__ import annotations

@@ -79,7 +79,9 @@ def test_robot_death(swarm_runner, clean):
     doc, err, mcap = run_fault(swarm_runner, "kill:robot1@10")
     check(doc, clean, "kill:robot1@10", mcap)
     dead = doc["robots"][1]
-    assert dead["died_at"] in (9, 10) and len(dead["path"]) == dead["died_at"] + 1
+    # the supervisor kills it when it hears of step 10; by then the swarm may be a step or two
+    # further (the swarm does not wait for the supervisor, which hears of steps late on a busy machine)
+    assert 9 <= dead["died_at"] <= 12 and len(dead["path"]) == dead["died_at"] + 1
     assert all("died_at" not in r for i, r in enumerate(doc["robots"]) if i != 1)
     assert "robot1 died" in err
 

@@ -7,9 +7,10 @@ rehearsal, and in budget mode 17 ms per trimmed variant), which kept its decisio
 robot step. numba runs the same steps as plain loops: the same moves in the same order with the
 same ties and work cap, so the plans and paths are those of the numpy versions they replaced
 (one tie in 36 test runs fell the other way: numpy's vectorised ``pow`` and the scalar one
-differ in the last bit). The rehearsal plays the rules of :meth:`swarm.routing.Plan.step` and
-:func:`swarm.cooperation.decision_order`; tests/swarm/test_route_kernels.py checks it against
-them, and the other kernels against their invariants.
+differ in the last bit). The move rule (:func:`move`) is the one both the rehearsal and the
+oracle's decisions use; the rehearsal's order and legality are those of
+:func:`swarm.cooperation.decision_order` and :func:`swarm.cooperation.legal_moves`, which
+tests/swarm/test_route_kernels.py checks, and the other kernels against their invariants.
 
 Compilation is cached on disk (``cache=True``) and :func:`warm_up` triggers it, so a robot
 process compiles (or loads the cache) once, at start-up, not inside a timed decision.
@@ -419,15 +420,46 @@ def _order(cells_r: np.ndarray, cells_c: np.ndarray, first: int) -> np.ndarray:
 
 
 @njit(cache=True)
+def move(rid: int, nxt: int, here: int, legal: np.ndarray, searched: np.ndarray, pos: np.ndarray,
+         moves: np.ndarray, window: np.ndarray, need: np.ndarray, tables, help_others: bool, inf: int):
+    """A plan's move rule (``tables``: :attr:`swarm.routing.Plan.tables`): the robot skips the
+    viewpoints of its route whose assigned cells are all searched and heads for the next; with
+    its route done, for another robot's pending viewpoint (:func:`_help_target`), failing that
+    for the nearest source that still senses something. Of the legal moves, the nearest to the
+    target, then the one sensing the most, then the lowest heading. Returns (heading, -1 with
+    no legal move; the route position to keep)."""
+    route_start, flat, route_of, rows, cells, cell_start, dist, row_of, sources = tables
+    if not legal.any():
+        return -1, nxt
+    nr = route_start[rid + 1] - route_start[rid]
+    while nxt < nr and not _pending(route_start[rid] + nxt, searched, cells, cell_start):
+        nxt += 1
+    if nxt < nr:
+        target = flat[route_start[rid] + nxt]
+    else:
+        target = _help_target(rid, here, searched, pos, flat, route_of, rows, cells, cell_start, dist, help_others)
+        if target < 0:
+            target = _cleanup_target(here, searched, need, window, sources, dist, inf)
+    heading, best_d, best_g = -1, 0, 0
+    for h in range(moves.size):
+        if not legal[h]:
+            continue
+        c = here + moves[h]
+        d = dist[row_of[target], c] if target >= 0 else 0
+        g = _gain(need, searched, window, c)
+        if heading < 0 or d < best_d or (d == best_d and g > best_g):
+            heading, best_d, best_g = h, d, g
+    return heading, nxt
+
+
+@njit(cache=True)
 def rehearse(passable: np.ndarray, need: np.ndarray, moves: np.ndarray, window: np.ndarray, stride: int,
-             route_start: np.ndarray, flat: np.ndarray, route_of: np.ndarray, rows: np.ndarray,
-             cells: np.ndarray, cell_start: np.ndarray, dist: np.ndarray, row_of: np.ndarray,
-             sources: np.ndarray, help_others: bool, inf: int, firsts: np.ndarray,
-             searched: np.ndarray, pos: np.ndarray):
+             tables, help_others: bool, inf: int, firsts: np.ndarray, searched: np.ndarray, pos: np.ndarray):
     """:func:`swarm.routing.rehearse` for ``firsts.size`` steps (``firsts``: each step's seeded
     first robot); ``searched`` and ``pos`` are updated in place. Returns (the cells to cover
     searched after each step, the steps played + 1 entries of it, each robot's route-done step
     or -1)."""
+    route_start = tables[0]
     n = pos.size
     total = 0
     for c in range(need.size):
@@ -443,6 +475,7 @@ def rehearse(passable: np.ndarray, need: np.ndarray, moves: np.ndarray, window: 
     done = np.zeros(n, np.bool_)
     cr = np.empty(n, np.int64)
     cc = np.empty(n, np.int64)
+    legal = np.zeros(moves.size, np.bool_)
     played = 0
     for k in range(firsts.size):
         if curve[k] >= total:
@@ -454,34 +487,15 @@ def rehearse(passable: np.ndarray, need: np.ndarray, moves: np.ndarray, window: 
             here = pos[rid]
             # legal: not into an obstacle or off the map, not into the next cell of a robot decided
             # before, nor the cell of one deciding later
-            legal = np.zeros(moves.size, np.bool_)
             for h in range(moves.size):
                 c = here + moves[h]
                 legal[h] = passable[c]
                 for j in range(n):
                     if j != rid and ((done[j] and decided[j] == c) or (not done[j] and pos[j] == c)):
                         legal[h] = False
-            heading, best_d, best_g = -1, 0, 0
-            nr = route_start[rid + 1] - route_start[rid]
-            if legal.any():
-                while nxt[rid] < nr and not _pending(route_start[rid] + nxt[rid], searched, cells, cell_start):
-                    nxt[rid] += 1
-                if nxt[rid] < nr:
-                    target = flat[route_start[rid] + nxt[rid]]
-                else:
-                    target = _help_target(rid, here, searched, pos, flat, route_of, rows, cells, cell_start, dist,
-                                          help_others)
-                    if target < 0:
-                        target = _cleanup_target(here, searched, need, window, sources, dist, inf)
-                for h in range(moves.size):
-                    if not legal[h]:
-                        continue
-                    c = here + moves[h]
-                    d = dist[row_of[target], c] if target >= 0 else 0
-                    g = _gain(need, searched, window, c)
-                    if heading < 0 or d < best_d or (d == best_d and g > best_g):
-                        heading, best_d, best_g = h, d, g
-            if finish[rid] < 0 and nxt[rid] >= nr:
+            heading, nxt[rid] = move(rid, nxt[rid], here, legal, searched, pos, moves, window, need, tables,
+                                     help_others, inf)
+            if finish[rid] < 0 and nxt[rid] >= route_start[rid + 1] - route_start[rid]:
                 finish[rid] = k
             decided[rid] = here if heading < 0 else here + moves[heading]
             done[rid] = True
@@ -579,13 +593,15 @@ def warm_up() -> None:
     none = np.zeros(0, np.int64)
     moves = np.array([-4, -3, -2, -1, 1, 2, 3, 4], np.int64)
     window = np.array([-4, -3, -2, -1, 0, 1, 2, 3, 4], np.int64)
-    rehearse(passable, passable.copy(), moves, window, 3, np.zeros(2, np.int64), none, none, none, none,
-             np.zeros(1, np.int64), np.zeros((1, 16), np.int16), np.full(16, -1, np.int64), np.array([5], np.int64),
-             True, 30000, np.zeros(2, np.int64), np.zeros(16, np.bool_), np.array([5], np.int64))
     row_of = np.full(16, -1, np.int64)
     row_of[5] = 0
     row_of[6] = 1
-    trim(np.ones((2, 16), np.int16), row_of, np.array([5], np.int64), np.array([0, 1], np.int64),
-         np.array([6], np.int64), np.array([1], np.int64), 0)
-    assign(np.ones((2, 16), np.int16), row_of, np.array([5], np.int64), np.array([0, 1], np.int64),
-           np.array([6], np.int64), window, passable)
+    dist = np.ones((2, 16), np.int16)
+    route_start, starts = np.array([0, 1], np.int64), np.array([5], np.int64)
+    tables = (route_start, np.array([6], np.int64), np.zeros(1, np.int64), np.ones(1, np.int64), none, np.zeros(2, np.int64),
+              dist, row_of, np.array([5, 6], np.int64))
+    rehearse(passable, passable.copy(), moves, window, 3, tables, True, 30000, np.zeros(2, np.int64),
+             np.zeros(16, np.bool_), starts.copy())
+    move(0, 0, 5, np.ones(8, np.bool_), np.zeros(16, np.bool_), starts, moves, window, passable, tables, True, 30000)
+    trim(dist, row_of, starts, route_start, np.array([6], np.int64), np.array([1], np.int64), 0)
+    assign(dist, row_of, starts, route_start, np.array([6], np.int64), window, passable)

@@ -24,6 +24,7 @@ re-plans on what the robots have sensed, treating unknown cells as free.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cached_property
 from typing import Callable
 
 import numpy as np
@@ -326,132 +327,71 @@ class Fields:
 
     sources: np.ndarray  # flat index of each row's source: the starts, then the viewpoints
     dist: np.ndarray  # (sources, cells) int16, INF where unreachable
-    row_of: dict[int, int]
+    row_of: np.ndarray  # flat index -> its row (-1: not a source)
 
     @classmethod
     def of(cls, geo: Geometry, viewpoints: set[int]) -> "Fields":
         """Fields from the starts and from every viewpoint not on a start (that one is sensed at once)."""
         on_start = set(geo.starts.tolist())
         sources = np.concatenate([geo.starts, np.array(sorted(set(viewpoints) - on_start), dtype=np.int64)])
-        return cls(sources, distance_fields(geo, sources), {int(v): i for i, v in enumerate(sources.tolist())})
+        row_of = np.full(geo.size, -1, np.int64)
+        row_of[sources] = np.arange(len(sources))
+        return cls(sources, distance_fields(geo, sources), row_of)
 
     def matrix(self, nodes: np.ndarray) -> np.ndarray:
         """Moves between route-search nodes (flat indices, each a source), int64."""
-        rows = np.array([self.row_of[int(v)] for v in nodes], dtype=np.int64)
-        return self.dist[rows][:, nodes].astype(np.int64)
+        return self.dist[self.row_of[nodes]][:, nodes].astype(np.int64)
 
 
 class Plan:
-    """Routes of viewpoints per robot, each viewpoint's distance field and its assigned cells,
-    and the move rule the oracle decides by (the compiled rehearsal plays the same rule)."""
+    """Routes of viewpoints per robot over the distance fields, each cell's responsible
+    viewpoint, and the move rule (compiled: :func:`swarm.route_kernels.move`) by which the oracle
+    decides and every rehearsal plays."""
 
-    def __init__(self, geo: Geometry, routes: list[list[int]], dist: np.ndarray, sources: np.ndarray,
-                 help_others: bool) -> None:
+    def __init__(self, geo: Geometry, routes: list[list[int]], fields: Fields, help_others: bool) -> None:
         self.geo = geo
         self.routes = [list(r) for r in routes]  # flat indices of viewpoints
-        self.dist = dist  # distance fields, one row per source
-        self.sources = sources  # flat index of each row's source (every candidate viewpoint and the starts)
-        self.row_of = {int(v): i for i, v in enumerate(sources.tolist())}  # a start keeps its own row
+        self.fields = fields
+        self.dist, self.sources = fields.dist, fields.sources
         self.help_others = help_others
         self.assign()
 
     def with_routes(self, routes: list[list[int]]) -> "Plan":
         """The same map and distance fields, other routes (e.g. trimmed to a budget)."""
-        return Plan(self.geo, routes, self.dist, self.sources, self.help_others)
+        return Plan(self.geo, routes, self.fields, self.help_others)
 
     def leg(self, a: int, b: int) -> int:
-        return int(self.dist[self.row_of[a], b])
+        return int(self.dist[self.fields.row_of[a], b])
 
     def assign(self) -> None:
         """Each cell to cover goes to the viewpoint whose window covers it earliest in route time
         (compiled: :func:`swarm.route_kernels.assign`)."""
-        geo = self.geo
-        # every route's viewpoints in order, the route of each, each source's row, where routes begin
+        geo, row_of = self.geo, self.fields.row_of
+        # every route's viewpoints in order, where each route begins, the route and row of each
         self._flat = np.array([v for r in self.routes for v in r], dtype=np.int64)
         self._route_start = np.cumsum([0] + [len(r) for r in self.routes]).astype(np.int64)
-        self._route_of = np.repeat(np.arange(len(self.routes)), np.diff(self._route_start))
-        self._row_index = np.full(geo.size, -1, np.int64)
-        self._row_index[self.sources] = np.arange(len(self.sources))
-        self._rows = self._row_index[self._flat]
-        # each position's assigned cells, concatenated (for pending_all and the compiled rehearsal)
-        self._cells, self._cell_start = route_kernels.assign(self.dist, self._row_index, geo.starts,
-                                                             self._route_start, self._flat, geo.window, geo.need)
-        self._owner_pos = np.repeat(np.arange(len(self._flat)), np.diff(self._cell_start))
-        self.assigned = {int(v): self._cells[self._cell_start[p]:self._cell_start[p + 1]]
-                         for p, v in enumerate(self._flat.tolist())}
+        route_of = np.repeat(np.arange(len(self.routes)), np.diff(self._route_start))
+        # each position's assigned cells, concatenated, and where each position's begin
+        self._cells, self._cell_start = route_kernels.assign(self.dist, row_of, geo.starts, self._route_start,
+                                                             self._flat, geo.window, geo.need)
+        #: what the compiled move rule reads (see route_kernels.move)
+        self.tables = (self._route_start, self._flat, route_of, row_of[self._flat], self._cells, self._cell_start,
+                       self.dist, row_of, self.sources)
 
-    def pending_all(self, searched: np.ndarray) -> np.ndarray:
-        """pending(v) for every viewpoint of every route, in route order (``self._flat``)."""
-        out = np.zeros(len(self._flat), bool)
-        miss = ~searched[self._cells]
-        out[self._owner_pos[miss]] = True
-        return out
-
-    def pending(self, v: int, searched: np.ndarray) -> bool:
-        return not searched[self.assigned[v]].all()
-
-    def gain(self, cells: np.ndarray, searched: np.ndarray) -> np.ndarray:
-        """Unsearched cells to cover in the windows of ``cells``."""
-        win = cells[:, None] + self.geo.window[None, :]
-        return (self.geo.need[win] & ~searched[win]).sum(axis=1)
-
-    def help_target(self, robot: int, here: int, searched: np.ndarray, positions: list[int]) -> int | None:
-        """The pending viewpoint of another robot that this one reaches the furthest ahead of it
-        (the owner's estimated arrival, along its route, minus ours; ties: nearer, then the lower
-        flat index); with ``help`` off, the nearest pending one."""
-        pend = self.pending_all(searched) & (self._route_of != robot)
-        if not pend.any():
-            return None
-        vs, owners, rows = self._flat[pend], self._route_of[pend], self._rows[pend]
-        mine = self.dist[rows, here].astype(np.int64)
-        if self.help_others:
-            # owner's arrival: from its position to its first pending viewpoint, then leg by leg
-            first = np.ones(len(vs), bool)
-            first[1:] = owners[1:] != owners[:-1]
-            prev = np.where(first, np.asarray(positions, dtype=np.int64)[owners], np.roll(vs, 1))
-            leg = self.dist[rows, prev].astype(np.int64)
-            total = np.cumsum(leg)
-            base = np.maximum.accumulate(np.where(first, np.arange(len(vs)), 0))
-            eta = total - total[base] + leg[base]
-            ahead = eta - mine
-        else:
-            ahead = np.zeros(len(vs), np.int64)
-        pick = np.lexsort((vs, mine, -ahead))[0]
-        return int(vs[pick])
-
-    def cleanup_target(self, here: int, searched: np.ndarray) -> int | None:
-        """The nearest source cell whose window still holds unsearched cells to cover (a safety net:
-        cells no viewpoint of the routes owns, e.g. those of viewpoints trimmed off in budget mode)."""
-        left = self.gain(self.sources, searched) > 0
-        if not left.any():
-            return None
-        d = np.where(left, self.dist[:, here], INF + 1)
-        return int(self.sources[int(np.argmin(d))])
+    @cached_property
+    def assigned(self) -> dict[int, np.ndarray]:
+        """Each viewpoint's cells to cover (ascending flat indices)."""
+        return {int(v): self._cells[self._cell_start[p]:self._cell_start[p + 1]]
+                for p, v in enumerate(self._flat.tolist())}
 
     def step(self, robot: int, nxt: int, here: int, searched: np.ndarray, legal: np.ndarray,
              positions: list[int]) -> tuple[int | None, int]:
         """The move rule: (heading or None, the route index to keep for next time)."""
-        options = np.flatnonzero(legal)
-        if len(options) == 0:
-            return None, nxt
-        route = self.routes[robot]
-        while nxt < len(route) and not self.pending(route[nxt], searched):
-            nxt += 1
-        if nxt < len(route):
-            target = route[nxt]
-        else:
-            target = self.help_target(robot, here, searched, positions)
-            if target is None:
-                target = self.cleanup_target(here, searched)
-        cells = here + self.geo.moves[options]
-        if target is not None:
-            d = self.dist[self.row_of[target], cells]
-            keep = d == d.min()
-            options, cells = options[keep], cells[keep]
-        if len(options) > 1:
-            g = self.gain(cells, searched)
-            options = options[g == g.max()]
-        return int(options[0]), nxt
+        geo = self.geo
+        heading, nxt = route_kernels.move(robot, nxt, here, np.asarray(legal, np.bool_), searched,
+                                          np.asarray(positions, np.int64), geo.moves, geo.window, geo.need,
+                                          self.tables, self.help_others, INF)
+        return (None if heading < 0 else int(heading)), int(nxt)
 
 
 @dataclass
@@ -483,10 +423,8 @@ def rehearse(plan: Plan, seed: int, limit: int, start_step: int = 0, searched: n
     else:
         searched = searched.copy()
     firsts = np.array([first_in_order(seed, step, n) for step in range(start_step, start_step + limit)], np.int64)
-    curve, finish = route_kernels.rehearse(
-        geo.passable, geo.need, geo.moves, geo.window, geo.stride, plan._route_start, plan._flat, plan._route_of,
-        plan._rows, plan._cells, plan._cell_start, plan.dist, plan._row_index, plan.sources, plan.help_others,
-        INF, firsts, searched, pos)
+    curve, finish = route_kernels.rehearse(geo.passable, geo.need, geo.moves, geo.window, geo.stride, plan.tables,
+                                           plan.help_others, INF, firsts, searched, pos)
     total = int(geo.need.sum())
     curve = curve.tolist()
     makespan = next((k for k, c in enumerate(curve) if c >= total), None)
@@ -502,7 +440,7 @@ def trim_to_budget(plan: Plan, budget: int) -> list[list[int]]:
     that fit, most gain first, each where it adds the fewest moves (compiled:
     :func:`swarm.route_kernels.trim`)."""
     gains = np.diff(plan._cell_start)  # assigned cells of each route position's viewpoint
-    start, flat = route_kernels.trim(plan.dist, plan._row_index, plan.geo.starts, plan._route_start, plan._flat,
+    start, flat = route_kernels.trim(plan.dist, plan.fields.row_of, plan.geo.starts, plan._route_start, plan._flat,
                                      gains, int(budget))
     return [flat[start[i]:start[i + 1]].tolist() for i in range(len(plan.routes))]
 

@@ -113,14 +113,17 @@ class Supervisor:
     _connect: list[str] = field(default_factory=list)
     _workdir: Path | None = None
     _segments: int = 0
-    _planner: type = field(init=False, repr=False)
 
     def __post_init__(self) -> None:
+        if self.deadline_s is None:
+            self.deadline_s = self.planner.step_deadline_s
+
+    @property
+    def planner(self) -> type:
+        """The algorithm's planner class (its deadline and its one-off preparation)."""
         from swarm.planners import planner_class
 
-        self._planner = planner_class(self.algorithm)
-        if self.deadline_s is None:
-            self.deadline_s = self._planner.step_deadline_s
+        return planner_class(self.algorithm)
 
     # -- processes -------------------------------------------------------------------------
     def endpoint(self) -> tuple[str, str]:
@@ -275,7 +278,7 @@ class Supervisor:
             for f in self.faults:
                 if f.action == "garbage":  # started early so that it is ready at its step
                     self.spawn("rogue", ["rogue", *self._connect, "--key", f.target, "--from-step", str(f.step)])
-            self._planner.prepare()
+            self.planner.prepare()
             self.spawn_world(resume=False)
             if self.external_robots:
                 log.warning("waiting for %d robots: %s=%s swarm robot --connect %s --run %s --id K (K = 0..%d)",

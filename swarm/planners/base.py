@@ -9,8 +9,8 @@ in the lockstep simulator and exactly one robot in a robot process.
 from __future__ import annotations
 
 from abc import ABC, abstractmethod
-from dataclasses import dataclass, field
-from typing import Any, ClassVar
+from dataclasses import dataclass, field, fields
+from typing import Any, ClassVar, get_type_hints
 
 import numpy as np
 
@@ -123,9 +123,6 @@ def parse_options(cls: type, planner: str, options: dict[str, Any]) -> Any:
     """``options[planner]`` as an instance of the frozen dataclass ``cls`` (a planner's Params):
     unknown names and values of the wrong type are a ValueError naming them, since they come
     from users (``--set``) and from the bus."""
-    from dataclasses import fields
-    from typing import get_type_hints
-
     given = dict(options.get(planner, {}))
     hints = get_type_hints(cls)
     known = {f.name for f in fields(cls)}

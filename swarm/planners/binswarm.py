@@ -202,7 +202,7 @@ def _solve(geo: Geometry, fields_: Fields, routes: list[list[int]] | None, extra
             lengths[i] += add
             placed.add(k)
         solved = search.solve(seqs)
-    return Plan(geo, [[int(nodes[k]) for k in r] for r in solved], fields_.dist, fields_.sources, params.help)
+    return Plan(geo, [[int(nodes[k]) for k in r] for r in solved], fields_, params.help)
 
 
 def repair_viewpoints(geo: Geometry, routes: list[list[int]]) -> tuple[list[list[int]], list[int]]:

@@ -97,6 +97,7 @@ from typing import Any
 
 import numpy as np
 
+from swarm import route_kernels
 from swarm.cooperation import Token
 from swarm.planners.base import Decision, DecisionContext, Planner, parse_options
 from swarm.routing import (INF, Fields, Geometry, Plan, Rehearsal, RouteSearch, best_by_budget, rehearse,
@@ -182,7 +183,7 @@ def plan_candidates(obstacles: np.ndarray, starts: np.ndarray, seed: int, params
         search = RouteSearch(matrix, n, params.search_work)
         routes = search.solve()
         work += search.evals
-        plan = Plan(geo, [[int(nodes[v]) for v in r] for r in routes], fields.dist, fields.sources, params.help)
+        plan = Plan(geo, [[int(nodes[v]) for v in r] for r in routes], fields, params.help)
         items.append(Candidate(name, plan, rehearse(plan, seed, limit), nodes, matrix))
     best = min(items, key=_key)
     for _ in range(params.rebalance):
@@ -234,6 +235,7 @@ class OraclePlanner(Planner):
     def __init__(self, config=None) -> None:
         super().__init__(config)
         self.params = OracleParams.from_options(self.config.options)
+        route_kernels.warm_up()  # compile the kernels or load them from the cache now, not in a decision
         self.plan: Plan | None = None
         self.rehearsal: Rehearsal | None = None
         self.info: dict = {}

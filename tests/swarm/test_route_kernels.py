@@ -1,5 +1,7 @@
-"""The compiled local search: it only ever improves routes, keeps every viewpoint exactly once,
-respects its work cap and is deterministic (the swarm's paths depend on that)."""
+"""The compiled routing kernels: the local search only ever improves routes, keeps every
+viewpoint exactly once, respects its work cap and is deterministic (the swarm's paths depend on
+that); the rehearsal plays the swarm's order and legality; trims fit their budget; each cell goes
+to the viewpoint that covers it first."""
 
 from __future__ import annotations
 
@@ -81,7 +83,8 @@ def test_fields_are_breadth_first_moves_around_walls():
 def played_by_the_rules(plan, seed: int, limit: int, start_step: int, searched: np.ndarray,
                         positions: list[int]) -> tuple[list[int], list[int | None]]:
     """The rehearsal written with the swarm's own rules: cooperation.decision_order, the legality
-    of cooperation.legal_moves (on flat indices) and Plan.step, the move rule the oracle decides by."""
+    of cooperation.legal_moves (on flat indices), and the plan's move rule as the oracle calls it
+    (Plan.step), one robot at a time."""
     from swarm.cooperation import decision_order
 
     geo, n = plan.geo, len(plan.geo.starts)

@@ -167,14 +167,19 @@ def test_an_absent_robot_gets_no_viewpoints():
 
 
 def test_prepare_compiles_the_kernels_in_a_fresh_process():
-    """What the supervisor calls before starting the robots: afterwards the kernels are in the
-    on-disk cache, so a robot process loads them instead of compiling (seconds) mid-run."""
+    """What the supervisor calls before starting the robots: afterwards every kernel is compiled,
+    and a second process (a robot) loads them from the on-disk cache instead of compiling."""
     import subprocess
     import sys
 
-    code = ("from swarm.planners import planner_class; from swarm import route_kernels as K; "
-            "planner_class('binswarm').prepare(); planner_class('proposed').prepare(); "
-            "print(all(len(getattr(K, f).signatures) == 1 for f in ('bfs_fields', 'search', 'rehearse', 'trim', 'assign')))")
-    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
-    assert out.returncode == 0, out.stderr
-    assert out.stdout.strip() == "True"
+    kernels = "('bfs_fields', 'search', 'rehearse', 'move', 'trim', 'assign')"
+    compiled = ("from swarm.planners import planner_class; from swarm import route_kernels as K; "
+                "planner_class('binswarm').prepare(); planner_class('proposed').prepare(); "
+                f"print(all(len(getattr(K, f).signatures) == 1 for f in {kernels}))")
+    cached = ("from swarm.planners import planner_class; from swarm import route_kernels as K; "
+              "planner_class('binswarm').prepare(); "
+              f"print(all(sum(getattr(K, f).stats.cache_hits.values()) == 1 for f in {kernels}))")
+    for code in (compiled, cached):
+        out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+        assert out.returncode == 0, out.stderr
+        assert out.stdout.strip() == "True"

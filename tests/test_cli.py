@@ -24,7 +24,7 @@ BAD = {
     "bad horizon": (["--horizon", "0"], "horizon"),
     "unknown planner knob": (["--algorithm", "binswarm", "--set", "binswarm.nope=1"], "nope"),
     "knob of the wrong type": (["--algorithm", "frontier", "--set", "frontier.beta=much"], "expected float"),
-    "knob out of range": (["--algorithm", "binswarm", "--set", "binswarm.replan_every=0"], "replan_every"),
+    "knob out of range": (["--algorithm", "binswarm", "--set", "binswarm.replan_every=-1"], "replan_every"),
     "knob of no planner": (["--set", "magic.x=1"], "unknown planner"),
     "knob without value": (["--set", "binswarm.replan_every"], "PLANNER.KEY=VALUE"),
 }

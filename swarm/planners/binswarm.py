@@ -25,18 +25,22 @@ What it adds
 ------------
 1. **Optimistic viewpoint routing.** Every known obstacle is avoided; every unknown cell counts as
    free. The cells to cover are the unsearched ones a robot could sense (:class:`swarm.routing.
-   Geometry`); viewpoints come from greedy set cover and from diagonal lanes 5 apart (a diagonal
-   move senses 5 new cells, the most any move can), and routes minimise the makespan with local
+   Geometry`); viewpoints come from greedy set cover (diagonal lanes 5 apart, which the oracle
+   also weighs, can be added with ``viewpoints``), and routes minimise the makespan with local
    search (:mod:`swarm.routing`, shared with the oracle).
-2. **Warm repair, not re-planning from scratch.** Every ``replan_every`` steps the current
-   routes are repaired: viewpoints already seen, or found to be obstacles or unreachable, are
-   dropped; cells no remaining viewpoint covers get new viewpoints (greedy cover), inserted where
-   they add least; local search then improves the routes starting from them. Planning from
-   scratch every step was tried during development and was clearly worse: the robots change
-   their minds too often and leave half-swept regions behind.
-   Every ``fresh_every`` steps a plan from scratch competes with the repaired one; each is
-   *rehearsed* on the belief's map (unknown cells free) with the real order and legality rules,
-   and the fresh one is kept only when it finishes sooner.
+2. **Re-planning on a receding horizon: a warm repair against a plan from scratch.** At every
+   re-plan the current routes are repaired: viewpoints already seen, or found to be obstacles or
+   unreachable, are dropped; cells no remaining viewpoint covers get new viewpoints (greedy
+   cover), inserted where they add least; local search then improves the routes starting from
+   them. A plan from scratch competes with the repaired one; each is *rehearsed* on the belief's
+   map (unknown cells free) with the real order and legality rules, and the fresh one is kept
+   only when it finishes sooner (6 % of the re-plans of 20 runs on 20x20). Adopting fresh plans
+   unconditionally was tried during development and was clearly worse: the robots change their
+   minds too often and leave half-swept regions behind. A re-plan's cost grows with the map, so
+   the default cadence follows its size: every ``ceil(cells / replan_cells)`` steps, i.e. every
+   step on 20x20 and every fourth on 40x40 (``replan_every`` fixes it instead). Re-planning
+   every step rather than every fifth took the median steps to 100 % on 20x20 with 4 robots
+   from 41 to 38.
 3. **Budget awareness.** The run's step budget reaches the planner (``ctx.budget``). When the
    longest planned route no longer fits in the steps left, the plan is made in *budget mode*:
    the repaired plan and fresh ones compete, each as it is and trimmed to the steps left (and
@@ -44,7 +48,7 @@ What it adds
    the least gain per move (:func:`swarm.routing.trim_to_budget`); every variant is rehearsed up
    to the budget and the one covering the most cells by then wins. In budget mode the plan is
    re-made every ``budget_replan_every`` steps (default: every step on maps of at most
-   ``budget_cells`` cells, 900 = 30x30; on larger ones every ``replan_every``, since each such
+   ``budget_cells`` cells, 900 = 30x30; on larger ones at the usual cadence, since each such
    re-plan rehearses some twenty variants): with few steps left, what a robot has just sensed
    changes which cells pay most.
 4. **Moving.** A robot skips viewpoints of its route that no longer sense anything and heads for
@@ -69,7 +73,7 @@ Scale
 -----
 The routing loops (distance fields, local search, rehearsal, budget trim) are compiled
 (:mod:`swarm.route_kernels`): on 40x40 a re-plan takes about 12 ms and the mean decision,
-re-planning included, stays under 1 ms. Routing needs a distance field per viewpoint: past
+re-planning every fourth step included, stays under 1 ms. Routing needs a distance field per viewpoint: past
 ``max_cells`` map cells (default 2500, a 50x50 map) binswarm falls back to the ``frontier``
 planner's decisions (coordinated frontier), about 0.3 ms on 200x200 maps with 50 robots.
 """
@@ -101,21 +105,28 @@ MAX_PATH = 12  # a Decision carries the whole way to its target when it is at mo
 class BinswarmParams:
     """Knobs; override with ``PlannerConfig(options={"binswarm": {...}})``."""
 
-    replan_every: int = 5  # repair the routes every this many steps
-    budget_replan_every: int = 1  # ... and this often while the budget is too short for them,
-    budget_cells: int = 900  # on maps of at most this many cells (larger ones: every replan_every)
-    fresh_every: int = 20  # and let a plan from scratch compete every this many (0: never)
+    replan_every: int = 0  # re-plan every this many steps; 0: by map size (see replan_cells)
+    replan_cells: int = 400  # replan_every 0: every ceil(map cells / replan_cells) steps (20x20: 1, 40x40: 4)
+    budget_replan_every: int = 1  # ... and this often while the budget is too short for the routes,
+    budget_cells: int = 900  # on maps of at most this many cells (larger ones: as usual)
+    fresh_every: int = 1  # a plan from scratch competes on re-planning steps that are multiples of this (0: never)
     search_work: int = 100_000  # local-search work cap per plan (candidate positions looked at)
-    viewpoints: str = "greedy,lanes"  # viewpoint sets of a fresh plan
+    viewpoints: str = "greedy"  # viewpoint sets of a fresh plan
     budget_aware: bool = True  # trim the routes when the remaining budget is too short
     help: bool = True  # a robot with its route done helps the others
     max_cells: int = 2500  # larger maps: coordinated-frontier decisions instead of routing
 
     def __post_init__(self) -> None:
-        if min(self.replan_every, self.budget_replan_every) < 1 or min(self.fresh_every, self.search_work) < 0:
-            raise ValueError("binswarm: replan_every and budget_replan_every must be >= 1, "
-                             "fresh_every and search_work >= 0")
+        if min(self.replan_every, self.fresh_every, self.search_work) < 0 or min(self.budget_replan_every,
+                                                                                self.replan_cells) < 1:
+            raise ValueError("binswarm: replan_every, fresh_every and search_work must be >= 0, "
+                             "budget_replan_every and replan_cells >= 1")
         viewpoint_kinds(self.viewpoints, "binswarm")  # a ValueError for an unknown kind
+
+    def replan_interval(self, cells: int) -> int:
+        """Steps between re-plans on a map of ``cells`` cells: a re-plan's cost grows with the map,
+        so small maps afford one every step (which pays: the plan follows what was just sensed)."""
+        return self.replan_every or max(1, -(-cells // self.replan_cells))
 
     @classmethod
     def from_options(cls, options: dict[str, Any]) -> "BinswarmParams":
@@ -243,8 +254,8 @@ def _finish(r: Rehearsal) -> tuple[int, int]:
 def make_plan(ctx: DecisionContext, previous: RoutePlan | None, params: BinswarmParams,
               present: list[int] | None = None) -> RoutePlan:
     """The plan for the swarm from this robot's belief: repaired from ``previous`` (fresh when
-    there is none, or competing with a fresh one every ``fresh_every`` steps), trimmed to the
-    remaining budget when it would not finish in it. Only the ``present`` robots (those in the
+    there is none, or competing with a fresh one on steps that are multiples of ``fresh_every``),
+    trimmed to the remaining budget when it would not finish in it. Only the ``present`` robots (those in the
     step's order; None: all) get viewpoints: a dead or stalled robot's share goes to the others."""
     n = len(ctx.positions)
     present = list(range(n)) if present is None else sorted(present)
@@ -386,7 +397,7 @@ class BinswarmPlanner(Planner):
         if not self._routing(ctx):
             return
         mem = ctx.memory.get(MEMORY_KEY)
-        every = self.params.replan_every
+        every = self.params.replan_interval(ctx.belief.searched.size)
         if mem is not None and mem["plan"].tight and ctx.belief.searched.size <= self.params.budget_cells:
             every = self.params.budget_replan_every
         if mem is None or ctx.step % every == 0:

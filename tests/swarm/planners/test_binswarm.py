@@ -67,6 +67,19 @@ def test_later_robots_follow_the_plan_in_the_token():
     msgpack.packb(token.extra)  # what travels on the bus
 
 
+@pytest.mark.parametrize("size,replanning_steps", [(20, [0, 1, 2, 3, 4, 5]), (40, [0, 4])])
+def test_the_token_carries_a_plan_at_the_map_sizes_cadence(size, replanning_steps):
+    scenario = build_scenario(f"random:{size}x{size}:seed=3", robots=3, seed=0, steps=45)
+    planner = make_planner("binswarm")
+    robots = [RobotState(i, Belief.empty(scenario.grid.obstacles.shape)) for i in range(3)]
+    for state in robots:
+        for r, c in scenario.starts:
+            state.belief.searched[max(r - 1, 0):r + 2, max(c - 1, 0):c + 2] = True
+    sent = [step for step in range(6)
+            if PLAN_KEY in decide_step(planner, robots, np.asarray(scenario.starts), step, 0, budget=135)[0].extra]
+    assert sent == replanning_steps
+
+
 def test_route_plan_round_trip_and_garbage():
     plan = RoutePlan(4, ((30, 31), (50,)), ((5, 6), (7,)), True)
     assert RoutePlan.from_msg(msgpack.unpackb(msgpack.packb(plan.to_msg())), 2, 100) == plan
@@ -100,7 +113,15 @@ def test_params_are_checked():
     with pytest.raises(ValueError, match="unknown option"):
         BinswarmParams.from_options({"binswarm": {"nope": 1}})
     with pytest.raises(ValueError, match="replan_every"):
-        BinswarmParams.from_options({"binswarm": {"replan_every": 0}})
+        BinswarmParams.from_options({"binswarm": {"replan_every": -1}})
+    with pytest.raises(ValueError, match="replan_cells"):
+        BinswarmParams.from_options({"binswarm": {"replan_cells": 0}})
+
+
+def test_the_replanning_cadence_follows_the_map_size():
+    params = BinswarmParams()
+    assert [params.replan_interval(w * h) for w, h in ((20, 20), (40, 20), (40, 30), (40, 40))] == [1, 2, 3, 4]
+    assert BinswarmParams(replan_every=7).replan_interval(400) == 7  # a fixed cadence overrides it
     with pytest.raises(ValueError, match="viewpoint set"):
         BinswarmParams.from_options({"binswarm": {"viewpoints": "spiral"}})
 

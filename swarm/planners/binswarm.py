@@ -112,6 +112,7 @@ class BinswarmParams:
     fresh_every: int = 1  # a plan from scratch competes on re-planning steps that are multiples of this (0: never)
     search_work: int = 100_000  # local-search work cap per plan (candidate positions looked at)
     viewpoints: str = "greedy"  # viewpoint sets of a fresh plan
+    budget_viewpoints: str = "greedy,lanes"  # ... and while the budget is too short for the routes
     budget_aware: bool = True  # trim the routes when the remaining budget is too short
     help: bool = True  # a robot with its route done helps the others
     max_cells: int = 2500  # larger maps: coordinated-frontier decisions instead of routing
@@ -121,7 +122,8 @@ class BinswarmParams:
                                                                                 self.replan_cells) < 1:
             raise ValueError("binswarm: replan_every, fresh_every and search_work must be >= 0, "
                              "budget_replan_every and replan_cells >= 1")
-        viewpoint_kinds(self.viewpoints, "binswarm")  # a ValueError for an unknown kind
+        for kinds in (self.viewpoints, self.budget_viewpoints):
+            viewpoint_kinds(kinds, "binswarm")  # a ValueError for an unknown kind
 
     def replan_interval(self, cells: int) -> int:
         """Steps between re-plans on a map of ``cells`` cells: a re-plan's cost grows with the map,
@@ -135,6 +137,10 @@ class BinswarmParams:
     @property
     def viewpoint_sets(self) -> tuple[str, ...]:
         return viewpoint_kinds(self.viewpoints, "binswarm")
+
+    @property
+    def budget_viewpoint_sets(self) -> tuple[str, ...]:
+        return viewpoint_kinds(self.budget_viewpoints, "binswarm")
 
 
 # --------------------------------------------------------------------------- planning (pure)
@@ -229,11 +235,12 @@ def repair_viewpoints(geo: Geometry, routes: list[list[int]]) -> tuple[list[list
 
 
 def candidates(geo: Geometry, previous: list[list[int]] | None, with_fresh: bool,
-               params: BinswarmParams) -> list[Plan]:
+               params: BinswarmParams, kinds: tuple[str, ...]) -> list[Plan]:
     """The repaired plan (if there is a previous one) and, with ``with_fresh`` or without a
-    previous plan, one plan from scratch per viewpoint set, over one set of distance fields."""
+    previous plan, one plan from scratch per viewpoint set of ``kinds``, over one set of distance
+    fields."""
     repaired = None if previous is None else repair_viewpoints(geo, previous)
-    sets = [vs for _, vs in viewpoint_sets(geo, params.viewpoint_sets)] if with_fresh or previous is None else []
+    sets = [vs for _, vs in viewpoint_sets(geo, kinds)] if with_fresh or previous is None else []
     wanted: set[int] = {v for vs in sets for v in vs}
     if repaired is not None:
         wanted |= {v for r in repaired[0] for v in r} | set(repaired[1])
@@ -255,8 +262,10 @@ def make_plan(ctx: DecisionContext, previous: RoutePlan | None, params: Binswarm
               present: list[int] | None = None) -> RoutePlan:
     """The plan for the swarm from this robot's belief: repaired from ``previous`` (fresh when
     there is none, or competing with a fresh one on steps that are multiples of ``fresh_every``),
-    trimmed to the remaining budget when it would not finish in it. Only the ``present`` robots (those in the
-    step's order; None: all) get viewpoints: a dead or stalled robot's share goes to the others."""
+    trimmed to the remaining budget when it would not finish in it (fresh plans then also come
+    from ``budget_viewpoints``: lanes sense the most per move, which pays when moves are short).
+    Only the ``present`` robots (those in the step's order; None: all) get viewpoints: a dead or
+    stalled robot's share goes to the others."""
     n = len(ctx.positions)
     present = list(range(n)) if present is None else sorted(present)
     geo = _geometry(ctx, present)
@@ -266,10 +275,12 @@ def make_plan(ctx: DecisionContext, previous: RoutePlan | None, params: Binswarm
     left = None if ctx.budget is None else ctx.budget - ctx.step
     fresh_due = bool(params.fresh_every) and ctx.step % params.fresh_every == 0
     expect_tight = params.budget_aware and previous is not None and previous.tight
-    plans = candidates(geo, previous_routes, fresh_due or expect_tight, params)
+    kinds = params.budget_viewpoint_sets if expect_tight else params.viewpoint_sets
+    plans = candidates(geo, previous_routes, fresh_due or expect_tight, params, kinds)
     tight = params.budget_aware and left is not None and left > 0 and _longest(plans[0]) > left
-    if tight and not (fresh_due or expect_tight):  # a short budget: every re-plan weighs fresh plans too
-        plans = candidates(geo, previous_routes, True, params)
+    if tight and (not (fresh_due or expect_tight) or kinds != params.budget_viewpoint_sets):
+        # a short budget: every re-plan weighs fresh plans too, from the budget's viewpoint sets
+        plans = candidates(geo, previous_routes, True, params, params.budget_viewpoint_sets)
     elif not tight and expect_tight and not fresh_due:
         plans = plans[:1]  # the budget fits again: the repaired plan, as on any other step
     if len(plans) == 1 and not tight:

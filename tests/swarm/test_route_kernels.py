@@ -111,8 +111,8 @@ def played_by_the_rules(plan, seed: int, limit: int, start_step: int, searched: 
 
 def belief_plans(seed: int, robots: int, seen: float, params=None):
     """A generated 16x16 map with a random share ``seen`` of it sensed (only the sensed obstacles
-    known, as in a belief), random starts, and binswarm's fresh plans on it: (geometry, the
-    sensed cells, the plans, the rng)."""
+    known, as in a belief), random starts, and binswarm's fresh plans on it, greedy and lanes:
+    (geometry, the sensed cells, the plans, the rng)."""
     from swarm.planners.binswarm import BinswarmParams, candidates
     from swarm.routing import Geometry
     from world.maps import generate_map
@@ -123,7 +123,7 @@ def belief_plans(seed: int, robots: int, seen: float, params=None):
     starts = free[rng.choice(len(free), robots, replace=False)]
     searched = rng.random(obstacles.shape) < seen
     geo = Geometry(obstacles & searched, starts, searched)
-    return geo, searched, candidates(geo, None, True, params or BinswarmParams()), rng
+    return geo, searched, candidates(geo, None, True, params or BinswarmParams(), ("greedy", "lanes")), rng
 
 
 @settings(max_examples=12, deadline=None)

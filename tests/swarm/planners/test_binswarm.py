@@ -124,6 +124,8 @@ def test_the_replanning_cadence_follows_the_map_size():
     assert BinswarmParams(replan_every=7).replan_interval(400) == 7  # a fixed cadence overrides it
     with pytest.raises(ValueError, match="viewpoint set"):
         BinswarmParams.from_options({"binswarm": {"viewpoints": "spiral"}})
+    with pytest.raises(ValueError, match="viewpoint set"):
+        BinswarmParams.from_options({"binswarm": {"budget_viewpoints": "greedy,spiral"}})
 
 
 def test_large_maps_fall_back_to_frontier_decisions():

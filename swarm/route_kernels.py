@@ -1,5 +1,7 @@
-"""Compiled inner loops of :mod:`swarm.routing`: the distance fields, the route local search, each
-cell's responsible viewpoint, the rehearsal of a plan and the trim of its routes to a step budget.
+"""Compiled inner loops of :mod:`swarm.routing`: the distance fields and reachable cells, the
+greedy viewpoint cover and its pruning, the route construction (nearest neighbour, the cut of a
+tour into arcs) and local search, each cell's responsible viewpoint, the rehearsal of a plan and
+the trim of its routes to a step budget.
 
 Why compiled: a binswarm re-plan on a 40x40 map spent most of its time in these loops (with
 numpy, per re-plan: about 20 ms of breadth-first search, 14 ms of local search, 5 ms per
@@ -7,8 +9,10 @@ rehearsal, and in budget mode 17 ms per trimmed variant), which kept its decisio
 robot step. numba runs the same steps as plain loops: the same moves in the same order with the
 same ties and work cap, so the plans and paths are those of the numpy versions they replaced
 (one tie in 36 test runs fell the other way: numpy's vectorised ``pow`` and the scalar one
-differ in the last bit). The move rule (:func:`move`) is the one both the rehearsal and the
-oracle's decisions use; the rehearsal's order and legality are those of
+differ in the last bit). The construction kernels came later, when binswarm began re-planning
+every step on small maps and they had become about 45 % of a re-plan on 40x40; the paths of the
+same 36 runs stayed identical with them. The move rule (:func:`move`) is the one both the
+rehearsal and the oracle's decisions use; the rehearsal's order and legality are those of
 :func:`swarm.cooperation.decision_order` and :func:`swarm.cooperation.legal_moves`, which
 tests/swarm/test_route_kernels.py checks, and the other kernels against their invariants.
 
@@ -51,6 +55,151 @@ def bfs_fields(passable: np.ndarray, stride: int, sources: np.ndarray, inf: int)
                     queue[tail] = v
                     tail += 1
     return dist
+
+
+@njit(cache=True)
+def flood(passable: np.ndarray, stride: int, sources: np.ndarray) -> np.ndarray:
+    """The passable cells 8-connected to any source (the sources included)."""
+    reach = np.zeros(passable.size, np.bool_)
+    queue = np.empty(passable.size, np.int64)
+    steps = np.array([-stride - 1, -stride, -stride + 1, -1, 1, stride - 1, stride, stride + 1])
+    tail = 0
+    for s in sources:
+        if not reach[s]:
+            reach[s] = True
+            queue[tail] = s
+            tail += 1
+    head = 0
+    while head < tail:
+        u = queue[head]
+        head += 1
+        for o in steps:
+            v = u + o
+            if 0 <= v < passable.size and passable[v] and not reach[v]:
+                reach[v] = True
+                queue[tail] = v
+                tail += 1
+    return reach
+
+
+# --------------------------------------------------------------------------- viewpoint sets
+
+
+@njit(cache=True)
+def greedy_cover(passable: np.ndarray, window: np.ndarray, stride: int, uncovered: np.ndarray) -> np.ndarray:
+    """Greedy set cover: the passable cell whose 3x3 window holds the most ``uncovered`` cells,
+    again until none is left or none senses any (ties: the lowest flat index). The gains are
+    kept up to date cell by cell instead of recounted per pick. Returns the picks in order."""
+    size = passable.size
+    lo, hi = stride + 1, size - stride - 1
+    left = uncovered.copy()
+    gain = np.zeros(size, np.int64)
+    for i in range(lo, hi):
+        for o in window:
+            if left[i + o]:
+                gain[i] += 1
+    for i in range(size):
+        if not passable[i]:
+            gain[i] = -1
+    picks = []
+    while True:
+        best = 0
+        for i in range(1, size):
+            if gain[i] > gain[best]:
+                best = i
+        if gain[best] <= 0:
+            break
+        picks.append(best)
+        for o in window:
+            c = best + o
+            if left[c]:
+                left[c] = False
+                for o2 in window:
+                    i = c - o2
+                    if lo <= i < hi and passable[i]:
+                        gain[i] -= 1
+    out = np.empty(len(picks), np.int64)
+    for k in range(len(picks)):
+        out[k] = picks[k]
+    return out
+
+
+@njit(cache=True)
+def prune(chosen: np.ndarray, order: np.ndarray, window: np.ndarray, need: np.ndarray) -> np.ndarray:
+    """Which of ``chosen`` to keep: taken in ``order``, a viewpoint goes when every cell to cover
+    in its window is covered by at least one other kept viewpoint."""
+    count = np.zeros(need.size, np.int64)
+    for v in chosen:
+        for o in window:
+            count[v + o] += 1
+    keep = np.ones(chosen.size, np.bool_)
+    for k in order:
+        v = chosen[k]
+        redundant = True
+        for o in window:
+            if need[v + o] and count[v + o] < 2:
+                redundant = False
+                break
+        if redundant:
+            keep[k] = False
+            for o in window:
+                count[v + o] -= 1
+    return keep
+
+
+@njit(cache=True)
+def nearest_neighbour(M: np.ndarray, robots: int) -> np.ndarray:
+    """A route from node 0 through every node from ``robots`` on, always to the nearest unvisited
+    one (ties: the lowest index)."""
+    n = M.shape[0]
+    free = np.ones(n, np.bool_)
+    free[:robots] = False
+    route = np.empty(n - robots, np.int64)
+    here = 0
+    for k in range(n - robots):
+        best = -1
+        for j in range(n):
+            if free[j] and (best < 0 or M[here, j] < M[here, best]):
+                best = j
+        route[k] = best
+        free[best] = False
+        here = best
+    return route
+
+
+@njit(cache=True)
+def _reaches(pref: np.ndarray, D: np.ndarray, order: np.ndarray, V: int, T: int, first: int) -> bool:
+    """Whether arcs of makespan <= ``T``, the first cut at tour position ``first``, cover the tour."""
+    c = first
+    for r in order:
+        enter = D[r, c % V]
+        if enter > T:
+            return False
+        lim = T - enter + pref[min(c, 2 * V)]
+        c = max(int(np.searchsorted(pref, lim, side="right")), first)  # one past the arc's last position
+    return c - first >= V
+
+
+@njit(cache=True)
+def smallest_cut(pref: np.ndarray, D: np.ndarray, order: np.ndarray, V: int) -> tuple[int, int]:
+    """:func:`swarm.routing.split_tour` for one tour direction: (the smallest makespan any first
+    cut achieves, found by bisection; the first cut that achieves it)."""
+    lo, hi = 0, int(pref[V]) + int(D.max())
+    while lo < hi:
+        mid = (lo + hi) // 2
+        feasible = False
+        for f in range(V):
+            if _reaches(pref, D, order, V, mid, f):
+                feasible = True
+                break
+        if feasible:
+            hi = mid
+        else:
+            lo = mid + 1
+    for f in range(V):
+        if _reaches(pref, D, order, V, lo, f):
+            return lo, f
+    return lo, 0
 
 
 # --------------------------------------------------------------------------- local search
@@ -587,9 +736,12 @@ def warm_up() -> None:
     passable = np.zeros(16, np.bool_)
     passable[5] = passable[6] = True
     bfs_fields(passable, 4, np.array([5], np.int64), 30000)
+    flood(passable, 4, np.array([5], np.int64))
     M = np.array([[0, 1, 2, 3], [1, 0, 1, 2], [2, 1, 0, 1], [3, 2, 1, 0]], np.int64)
     rt = np.array([[2, 3], [0, 0]], np.int64)
     search(M, rt, np.array([2, 0], np.int64), np.zeros(2), 3, np.zeros(1, np.int64), 1000)
+    nearest_neighbour(M, 1)
+    smallest_cut(np.arange(5, dtype=np.int64), M[:1, :2].copy(), np.zeros(1, np.int64), 2)
     none = np.zeros(0, np.int64)
     moves = np.array([-4, -3, -2, -1, 1, 2, 3, 4], np.int64)
     window = np.array([-4, -3, -2, -1, 0, 1, 2, 3, 4], np.int64)
@@ -602,6 +754,8 @@ def warm_up() -> None:
               dist, row_of, np.array([5, 6], np.int64))
     rehearse(passable, passable.copy(), moves, window, 3, tables, True, 30000, np.zeros(2, np.int64),
              np.zeros(16, np.bool_), starts.copy())
+    greedy_cover(passable, window, 4, passable.copy())
+    prune(np.array([5, 6], np.int64), np.array([1, 0], np.int64), window, passable)
     move(0, 0, 5, np.ones(8, np.bool_), np.zeros(16, np.bool_), starts, moves, window, passable, tables, True, 30000)
     trim(dist, row_of, starts, route_start, np.array([6], np.int64), np.array([1], np.int64), 0)
     assign(dist, row_of, starts, route_start, np.array([6], np.int64), window, passable)

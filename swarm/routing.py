@@ -54,14 +54,8 @@ class Geometry:
         inside = np.zeros_like(free)
         inside[1:-1, 1:-1] = True
         self.starts = np.array([self.flat((int(r), int(c))) for r, c in starts], dtype=np.int64)
-        reach = np.zeros_like(free)
-        reach.ravel()[self.starts] = True
-        while True:  # 8-connected flood fill from the starts
-            grown = _dilate(reach) & free
-            if grown.sum() == reach.sum():
-                break
-            reach = grown
-        self.passable = reach.ravel()  # free cells reachable from the starts
+        reach = route_kernels.flood(free.ravel(), self.stride, self.starts).reshape(free.shape)
+        self.passable = reach.ravel()  # free cells reachable from the starts (8-connected)
         self.need = (_dilate(reach) & inside).ravel()  # cells a robot can sense: the ones to cover
         if searched is not None:
             self.need &= ~self.pad(searched)
@@ -107,50 +101,22 @@ def distance_fields(geo: Geometry, sources: np.ndarray) -> np.ndarray:
 # --------------------------------------------------------------------------- viewpoint sets
 
 
-def _box_gain(geo: Geometry, uncovered: np.ndarray) -> np.ndarray:
-    """For every flat index: uncovered cells in its 3x3 window (window offsets stay inside the
-    padded array for every passable cell, which is all this is read for)."""
-    u = uncovered.astype(np.int16)
-    out = np.zeros(geo.size, np.int16)
-    lo, hi = geo.stride + 1, geo.size - geo.stride - 1
-    for off in geo.window:
-        out[lo:hi] += u[lo + off:hi + off]
-    return out
-
-
 def greedy_complete(geo: Geometry, chosen: list[int], uncovered: np.ndarray) -> list[int]:
     """Add the passable cell covering the most uncovered cells until none is left (ties: the lowest
-    flat index, a row-major scan)."""
-    uncovered = uncovered.copy()
-    chosen = list(chosen)
-    while uncovered.any():
-        gain = _box_gain(geo, uncovered)
-        gain[~geo.passable] = -1
-        best = int(np.argmax(gain))
-        if gain[best] <= 0:
-            break  # nothing left that any reachable cell senses
-        chosen.append(best)
-        uncovered[best + geo.window] = False
-    return chosen
+    flat index, a row-major scan; compiled: :func:`swarm.route_kernels.greedy_cover`)."""
+    return list(chosen) + route_kernels.greedy_cover(geo.passable, geo.window, geo.stride, uncovered).tolist()
 
 
 def prune(geo: Geometry, chosen: list[int]) -> list[int]:
     """Drop viewpoints whose window cells to cover are all covered by other viewpoints, trying the
     ones covering the fewest such cells first (ties: the later chosen)."""
-    count = np.zeros(geo.size, np.int32)
-    for v in chosen:
-        count[v + geo.window] += 1
-    need = geo.need
-    rank = {v: k for k, v in enumerate(chosen)}
-    covers = {v: int(need[v + geo.window].sum()) for v in chosen}
-    keep = set(chosen)
-    for v in sorted(chosen, key=lambda v: (covers[v], -rank[v])):
-        cells = v + geo.window
-        cells = cells[need[cells]]
-        if (count[cells] >= 2).all():
-            keep.discard(v)
-            count[v + geo.window] -= 1
-    return [v for v in chosen if v in keep]
+    if not chosen:
+        return []
+    cells = np.asarray(chosen, np.int64)
+    covers = geo.need[cells[:, None] + geo.window].sum(axis=1)
+    order = np.lexsort((-np.arange(len(cells)), covers))
+    keep = route_kernels.prune(cells, order.astype(np.int64), geo.window, geo.need)
+    return cells[keep].tolist()
 
 
 def lane_runs(geo: Geometry, lane: np.ndarray, step: int, min_run: int) -> list[int]:
@@ -242,15 +208,7 @@ class RouteSearch:
         return split_tour(self.M, self.n, tour)
 
     def nearest_neighbour(self) -> list[int]:
-        free = np.ones(len(self.M), bool)
-        free[: self.n] = False
-        route, here = [], 0
-        for _ in range(len(self.M) - self.n):
-            row = np.where(free, self.M[here], np.iinfo(np.int64).max)
-            here = int(np.argmin(row))
-            route.append(here)
-            free[here] = False
-        return route
+        return route_kernels.nearest_neighbour(self.M, self.n).tolist()
 
     def solve(self, routes: list[list[int]] | None = None) -> list[list[int]]:
         """Improve ``routes`` (None: :meth:`construct` them) until no move helps or the work cap."""
@@ -269,7 +227,8 @@ def split_tour(M: np.ndarray, n: int, tour: list[int]) -> list[list[int]]:
     """Cut a tour (read as a cycle) into ``n`` consecutive arcs, one per robot, each entered at its
     first viewpoint, minimising the longest (start-to-arc distance + arc length). Robots take arcs
     in the cyclic order of their nearest tour positions; both tour directions are tried, and the
-    smallest feasible makespan is found by bisection over every first cut at once."""
+    smallest feasible makespan is found by bisection, trying every first cut (compiled:
+    :func:`swarm.route_kernels.smallest_cut`)."""
     V = len(tour)
     if V == 0:
         return [[] for _ in range(n)]
@@ -280,28 +239,8 @@ def split_tour(M: np.ndarray, n: int, tour: list[int]) -> list[list[int]]:
         pref = np.concatenate([[0], np.cumsum(np.concatenate([edges, edges]))])
         D = M[:n][:, t]  # (robots, V)
         order = sorted(range(n), key=lambda r: (int(np.argmin(D[r])), r))
-        first = np.arange(V)
-
-        def cover(T: int) -> np.ndarray:
-            """For every first cut: how far n arcs of makespan <= T reach (-1 if one is infeasible)."""
-            c = first.copy()
-            ok = np.ones(V, bool)
-            for r in order:
-                enter = D[r, c % V]
-                ok &= enter <= T
-                lim = T - enter + pref[np.minimum(c, 2 * V)]
-                c = np.searchsorted(pref, lim, side="right")  # one past the arc's last position
-                c = np.maximum(c, first)  # (infeasible cuts are masked by ok)
-            return np.where(ok, c - first, -1)
-
-        lo, hi = 0, int(pref[V]) + int(D.max())
-        while lo < hi:
-            mid = (lo + hi) // 2
-            if (cover(mid) >= V).any():
-                hi = mid
-            else:
-                lo = mid + 1
-        c1 = int(np.flatnonzero(cover(lo) >= V)[0])
+        lo, c1 = route_kernels.smallest_cut(pref.astype(np.int64), np.ascontiguousarray(D, np.int64),
+                                            np.array(order, np.int64), V)
         if best is None or lo < best[0]:
             best = (lo, t, D, pref, order, c1)
     T, t, D, pref, order, c1 = best

@@ -38,7 +38,7 @@ What it adds
    unconditionally was tried during development and was clearly worse: the robots change their
    minds too often and leave half-swept regions behind. A re-plan's cost grows with the map, so
    the default cadence follows its size: every ``ceil(cells / replan_cells)`` steps, i.e. every
-   step on 20x20 and every fourth on 40x40 (``replan_every`` fixes it instead). Re-planning
+   step up to 40x20 and every second on 40x40 (``replan_every`` fixes it instead). Re-planning
    every step rather than every fifth took the median steps to 100 % on 20x20 with 4 robots
    from 41 to 38.
 3. **Budget awareness.** The run's step budget reaches the planner (``ctx.budget``). When the
@@ -73,7 +73,7 @@ Scale
 -----
 The routing loops (distance fields, local search, rehearsal, budget trim) are compiled
 (:mod:`swarm.route_kernels`): on 40x40 a re-plan takes about 12 ms and the mean decision,
-re-planning every fourth step included, stays under 1 ms. Routing needs a distance field per viewpoint: past
+re-planning every second step included, stays under 1 ms. Routing needs a distance field per viewpoint: past
 ``max_cells`` map cells (default 2500, a 50x50 map) binswarm falls back to the ``frontier``
 planner's decisions (coordinated frontier), about 0.3 ms on 200x200 maps with 50 robots.
 """
@@ -106,7 +106,7 @@ class BinswarmParams:
     """Knobs; override with ``PlannerConfig(options={"binswarm": {...}})``."""
 
     replan_every: int = 0  # re-plan every this many steps; 0: by map size (see replan_cells)
-    replan_cells: int = 400  # replan_every 0: every ceil(map cells / replan_cells) steps (20x20: 1, 40x40: 4)
+    replan_cells: int = 800  # replan_every 0: every ceil(map cells / replan_cells) steps (40x20: 1, 40x40: 2)
     budget_replan_every: int = 1  # ... and this often while the budget is too short for the routes,
     budget_cells: int = 900  # on maps of at most this many cells (larger ones: as usual)
     fresh_every: int = 1  # a plan from scratch competes on re-planning steps that are multiples of this (0: never)

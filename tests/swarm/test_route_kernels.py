@@ -1,7 +1,8 @@
 """The compiled routing kernels: the local search only ever improves routes, keeps every
 viewpoint exactly once, respects its work cap and is deterministic (the swarm's paths depend on
 that); the rehearsal plays the swarm's order and legality; trims fit their budget; each cell goes
-to the viewpoint that covers it first."""
+to the viewpoint that covers it first; the greedy cover, its pruning, the tour cut and the nearest
+neighbour route equal the numpy code they replaced."""
 
 from __future__ import annotations
 
@@ -178,3 +179,137 @@ def test_each_cell_goes_to_the_viewpoint_that_covers_it_first(seed, robots, seen
             assert owner[c] == min(covering, key=lambda v: (arrival[v], v))
         else:
             assert c not in owner
+
+
+# ---------------------------------------------------------------- the compiled viewpoint and route construction
+# Each kernel against the plain numpy code it replaced, kept here as the reference.
+
+
+def reference_greedy(geo, uncovered: np.ndarray) -> list[int]:
+    uncovered = uncovered.copy()
+    chosen = []
+    lo, hi = geo.stride + 1, geo.size - geo.stride - 1
+    while uncovered.any():
+        gain = np.zeros(geo.size, np.int16)
+        for off in geo.window:
+            gain[lo:hi] += uncovered[lo + off:hi + off]
+        gain[~geo.passable] = -1
+        best = int(np.argmax(gain))
+        if gain[best] <= 0:
+            break
+        chosen.append(best)
+        uncovered[best + geo.window] = False
+    return chosen
+
+
+def reference_prune(geo, chosen: list[int]) -> list[int]:
+    count = np.zeros(geo.size, np.int32)
+    for v in chosen:
+        count[v + geo.window] += 1
+    rank = {v: k for k, v in enumerate(chosen)}
+    covers = {v: int(geo.need[v + geo.window].sum()) for v in chosen}
+    keep = set(chosen)
+    for v in sorted(chosen, key=lambda v: (covers[v], -rank[v])):
+        cells = v + geo.window
+        cells = cells[geo.need[cells]]
+        if (count[cells] >= 2).all():
+            keep.discard(v)
+            count[v + geo.window] -= 1
+    return [v for v in chosen if v in keep]
+
+
+def reference_cuts(M: np.ndarray, n: int, tour: list[int]) -> list[tuple[int, int]]:
+    """Per tour direction, (the smallest makespan, the first cut reaching it) as the old vectorised
+    bisection found them, with what the kernel is given."""
+    V = len(tour)
+    out = []
+    for direction in (1, -1):
+        t = np.asarray(tour if direction == 1 else tour[::-1])
+        edges = M[t, np.roll(t, -1)]
+        pref = np.concatenate([[0], np.cumsum(np.concatenate([edges, edges]))])
+        D = M[:n][:, t]
+        order = sorted(range(n), key=lambda r: (int(np.argmin(D[r])), r))
+        first = np.arange(V)
+
+        def cover(T):
+            c, ok = first.copy(), np.ones(V, bool)
+            for r in order:
+                enter = D[r, c % V]
+                ok &= enter <= T
+                c = np.maximum(np.searchsorted(pref, T - enter + pref[np.minimum(c, 2 * V)], side="right"), first)
+            return np.where(ok, c - first, -1)
+
+        lo, hi = 0, int(pref[V]) + int(D.max())
+        while lo < hi:
+            mid = (lo + hi) // 2
+            lo, hi = (lo, mid) if (cover(mid) >= V).any() else (mid + 1, hi)
+        got = route_kernels.smallest_cut(pref.astype(np.int64), np.ascontiguousarray(D, np.int64),
+                                         np.array(order, np.int64), V)
+        out.append(((lo, int(np.flatnonzero(cover(lo) >= V)[0])), got))
+    return out
+
+
+def sensed_map(seed: int, seen: float):
+    from swarm.routing import Geometry
+    from world.maps import generate_map
+
+    rng = np.random.default_rng(seed)
+    obstacles = generate_map(14, 18, seed).obstacles
+    free = np.argwhere(~obstacles)
+    starts = free[rng.choice(len(free), 3, replace=False)]
+    searched = rng.random(obstacles.shape) < seen
+    return Geometry(obstacles & searched, starts, searched), rng
+
+
+@settings(max_examples=25, deadline=None)
+@given(st.integers(0, 10_000), st.floats(0.0, 0.9))
+def test_greedy_cover_and_prune_equal_their_reference(seed, seen):
+    from swarm.routing import greedy_complete, prune
+
+    geo, rng = sensed_map(seed, seen)
+    picks = greedy_complete(geo, [], geo.need)
+    assert picks == reference_greedy(geo, geo.need)
+    covered = np.zeros(geo.size, bool)
+    for v in picks:
+        covered[v + geo.window] = True
+    assert not (geo.need & ~covered).any()  # every cell to cover is covered (each is sensable by construction)
+    others = np.setdiff1d(np.flatnonzero(geo.passable), picks)  # viewpoint sets hold each cell once
+    redundant = [int(v) for v in rng.permutation(others)[:40]] + picks
+    assert prune(geo, redundant) == reference_prune(geo, redundant)
+    assert len(prune(geo, redundant)) < len(redundant) or not redundant
+
+
+@settings(max_examples=60, deadline=None)
+@given(problems())
+def test_the_tour_split_and_nearest_neighbour_equal_their_reference(problem):
+    from swarm.routing import split_tour
+
+    M, robots, routes = problem
+    tour = [v for r in routes for v in r]
+    if tour:
+        cuts = reference_cuts(M, robots, tour)
+        assert all(tuple(got) == expected for expected, got in cuts)
+        arcs = split_tour(M, robots, tour)
+        assert sorted(v for r in arcs for v in r) == sorted(tour)
+        assert max(lengths(M, arcs)) <= min(expected[0] for expected, _ in cuts)
+    free = np.ones(len(M), bool)
+    free[:robots] = False
+    here, expected = 0, []
+    for _ in range(len(M) - robots):
+        here = int(np.argmin(np.where(free, M[here], np.iinfo(np.int64).max)))
+        expected.append(here)
+        free[here] = False
+    assert RouteSearch(M, robots, 0).nearest_neighbour() == expected
+
+
+def test_flood_is_the_8_connected_component_of_the_starts():
+    from swarm.routing import Geometry
+
+    obstacles = np.zeros((5, 7), bool)
+    obstacles[:, 3] = True  # a wall splits the map
+    obstacles[2, 3] = False  # ... with a one-cell door
+    geo = Geometry(obstacles, np.array([[0, 0]]))
+    assert geo.passable.sum() == (~obstacles).sum()
+    obstacles[2, 3] = True
+    geo = Geometry(obstacles, np.array([[0, 0]]))
+    assert geo.passable.sum() == 15 and not geo.passable[geo.flat((0, 4))]

@@ -112,17 +112,18 @@ class BinswarmParams:
     fresh_every: int = 1  # a plan from scratch competes on re-planning steps that are multiples of this (0: never)
     search_work: int = 100_000  # local-search work cap per plan (candidate positions looked at)
     viewpoints: str = "greedy"  # viewpoint sets of a fresh plan
-    budget_viewpoints: str = "greedy,lanes"  # ... and while the budget is too short for the routes
+    wide_viewpoints: str = "greedy,lanes"  # ... in budget mode and in the end game
+    endgame_viewpoints: int = 30  # the end game: the plan has at most this many viewpoints left
     budget_aware: bool = True  # trim the routes when the remaining budget is too short
     help: bool = True  # a robot with its route done helps the others
     max_cells: int = 2500  # larger maps: coordinated-frontier decisions instead of routing
 
     def __post_init__(self) -> None:
-        if min(self.replan_every, self.fresh_every, self.search_work) < 0 or min(self.budget_replan_every,
-                                                                                self.replan_cells) < 1:
-            raise ValueError("binswarm: replan_every, fresh_every and search_work must be >= 0, "
-                             "budget_replan_every and replan_cells >= 1")
-        for kinds in (self.viewpoints, self.budget_viewpoints):
+        if min(self.replan_every, self.fresh_every, self.search_work, self.endgame_viewpoints) < 0 \
+                or min(self.budget_replan_every, self.replan_cells) < 1:
+            raise ValueError("binswarm: replan_every, fresh_every, search_work and endgame_viewpoints must be "
+                             ">= 0, budget_replan_every and replan_cells >= 1")
+        for kinds in (self.viewpoints, self.wide_viewpoints):
             viewpoint_kinds(kinds, "binswarm")  # a ValueError for an unknown kind
 
     def replan_interval(self, cells: int) -> int:
@@ -139,8 +140,8 @@ class BinswarmParams:
         return viewpoint_kinds(self.viewpoints, "binswarm")
 
     @property
-    def budget_viewpoint_sets(self) -> tuple[str, ...]:
-        return viewpoint_kinds(self.budget_viewpoints, "binswarm")
+    def wide_viewpoint_sets(self) -> tuple[str, ...]:
+        return viewpoint_kinds(self.wide_viewpoints, "binswarm")
 
 
 # --------------------------------------------------------------------------- planning (pure)
@@ -262,8 +263,10 @@ def make_plan(ctx: DecisionContext, previous: RoutePlan | None, params: Binswarm
               present: list[int] | None = None) -> RoutePlan:
     """The plan for the swarm from this robot's belief: repaired from ``previous`` (fresh when
     there is none, or competing with a fresh one on steps that are multiples of ``fresh_every``),
-    trimmed to the remaining budget when it would not finish in it (fresh plans then also come
-    from ``budget_viewpoints``: lanes sense the most per move, which pays when moves are short).
+    trimmed to the remaining budget when it would not finish in it. In budget mode and in the end
+    game (at most ``endgame_viewpoints`` left) fresh plans also come from ``wide_viewpoints``:
+    lanes sense the most per move, which pays when moves are short, and small plans make the
+    extra candidates cheap where the makespan is decided.
     Only the ``present`` robots (those in the step's order; None: all) get viewpoints: a dead or
     stalled robot's share goes to the others."""
     n = len(ctx.positions)
@@ -275,12 +278,13 @@ def make_plan(ctx: DecisionContext, previous: RoutePlan | None, params: Binswarm
     left = None if ctx.budget is None else ctx.budget - ctx.step
     fresh_due = bool(params.fresh_every) and ctx.step % params.fresh_every == 0
     expect_tight = params.budget_aware and previous is not None and previous.tight
-    kinds = params.budget_viewpoint_sets if expect_tight else params.viewpoint_sets
+    end_game = previous is not None and sum(len(r) for r in previous.routes) <= params.endgame_viewpoints
+    kinds = params.wide_viewpoint_sets if expect_tight or end_game else params.viewpoint_sets
     plans = candidates(geo, previous_routes, fresh_due or expect_tight, params, kinds)
     tight = params.budget_aware and left is not None and left > 0 and _longest(plans[0]) > left
-    if tight and (not (fresh_due or expect_tight) or kinds != params.budget_viewpoint_sets):
-        # a short budget: every re-plan weighs fresh plans too, from the budget's viewpoint sets
-        plans = candidates(geo, previous_routes, True, params, params.budget_viewpoint_sets)
+    if tight and (not (fresh_due or expect_tight) or kinds != params.wide_viewpoint_sets):
+        # a short budget: every re-plan weighs fresh plans too, from the wide viewpoint sets
+        plans = candidates(geo, previous_routes, True, params, params.wide_viewpoint_sets)
     elif not tight and expect_tight and not fresh_due:
         plans = plans[:1]  # the budget fits again: the repaired plan, as on any other step
     if len(plans) == 1 and not tight:

@@ -98,6 +98,28 @@ def _context(robot: int, memory: dict, step: int = 1) -> tuple[DecisionContext, 
     return DecisionContext(robot, step, 0, positions, b, None, memory, 30), Token(step, [robot, 1 - robot])
 
 
+@pytest.mark.parametrize("left,wide", [(3, True), (40, False)])
+def test_the_end_game_weighs_lane_plans_too(monkeypatch, left, wide):
+    """With few viewpoints left (the end game) re-plans are cheap, so fresh plans come from the
+    wide viewpoint sets as in budget mode; before that, from the usual ones."""
+    import swarm.planners.binswarm as binswarm
+
+    kinds_seen = []
+    real = binswarm.candidates
+
+    def spy(geo, previous, with_fresh, params, kinds):
+        kinds_seen.append(kinds)
+        return real(geo, previous, with_fresh, params, kinds)
+
+    monkeypatch.setattr(binswarm, "candidates", spy)
+    ctx, _ = _context(0, {})
+    ctx.budget = None
+    route = tuple(range(100, 100 + left))  # flat indices of the padded 12x12 map (196 cells)
+    previous = RoutePlan(0, (route, ()), (tuple(range(1, left + 1)), ()))
+    binswarm.make_plan(ctx, previous, BinswarmParams())
+    assert kinds_seen == [("greedy", "lanes") if wide else ("greedy",)]
+
+
 def test_garbage_plan_in_a_token_is_ignored():
     """A malformed plan (a bug or a forged token) must not crash a robot: it plans alone."""
     planner = make_planner("binswarm")
@@ -125,7 +147,7 @@ def test_the_replanning_cadence_follows_the_map_size():
     with pytest.raises(ValueError, match="viewpoint set"):
         BinswarmParams.from_options({"binswarm": {"viewpoints": "spiral"}})
     with pytest.raises(ValueError, match="viewpoint set"):
-        BinswarmParams.from_options({"binswarm": {"budget_viewpoints": "greedy,spiral"}})
+        BinswarmParams.from_options({"binswarm": {"wide_viewpoints": "greedy,spiral"}})
 
 
 def test_large_maps_fall_back_to_frontier_decisions():

@@ -36,17 +36,22 @@ What it adds
    map (unknown cells free) with the real order and legality rules, and the fresh one is kept
    only when it finishes sooner (6 % of the re-plans of 20 runs on 20x20). Adopting fresh plans
    unconditionally was tried during development and was clearly worse: the robots change their
-   minds too often and leave half-swept regions behind. A re-plan's cost grows with the map, so
-   the default cadence follows its size: every ``ceil(cells / replan_cells)`` steps, i.e. every
-   step up to 40x20 and every second on 40x40 (``replan_every`` fixes it instead). Re-planning
-   every step rather than every fifth took the median steps to 100 % on 20x20 with 4 robots
-   from 41 to 38.
+   minds too often and leave half-swept regions behind. A re-plan's work grows faster than the
+   map, so the default cadence follows its size: every ``ceil((cells / replan_cells) ** 1.5)``
+   steps, i.e. every step up to 40x20, every second on 40x30, every third on 40x40
+   (``replan_every`` fixes it instead). Re-planning every step with a fresh plan competing,
+   rather than every fifth step with a fresh plan every 20th, took the median steps to 100 % on
+   20x20 with 4 robots from 41 to 38 (100 trials). In the end game (at most
+   ``endgame_viewpoints`` left) re-plans are cheap, and fresh plans also come from the wide
+   viewpoint sets (``wide_viewpoints``: greedy and lanes), which thinned the tail of coverage
+   at the step limit (std over 200 unseen 20x20 instances: 0.35 -> 0.19 points).
 3. **Budget awareness.** The run's step budget reaches the planner (``ctx.budget``). When the
    longest planned route no longer fits in the steps left, the plan is made in *budget mode*:
    the repaired plan and fresh ones compete, each as it is and trimmed to the steps left (and
    10-30 % more, since viewpoints swept on the way shorten routes), dropping the viewpoints with
    the least gain per move (:func:`swarm.routing.trim_to_budget`); every variant is rehearsed up
-   to the budget and the one covering the most cells by then wins. In budget mode the plan is
+   to the budget and the one covering the most cells by then wins. Fresh plans then come from
+   the wide viewpoint sets too, since lanes sense the most per move. In budget mode the plan is
    re-made every ``budget_replan_every`` steps (default: every step on maps of at most
    ``budget_cells`` cells, 900 = 30x30; on larger ones at the usual cadence, since each such
    re-plan rehearses some twenty variants): with few steps left, what a robot has just sensed
@@ -71,15 +76,17 @@ Everything is deterministic, so `swarm launch` reproduces `swarm sim`.
 
 Scale
 -----
-The routing loops (distance fields, local search, rehearsal, budget trim) are compiled
-(:mod:`swarm.route_kernels`): on 40x40 a re-plan takes about 12 ms and the mean decision,
-re-planning every second step included, stays under 1 ms. Routing needs a distance field per viewpoint: past
+The routing loops (distance fields, viewpoint cover, route construction and local search,
+rehearsal, budget trim) are compiled (:mod:`swarm.route_kernels`): on 40x40 a re-plan takes
+about 7 ms (median while searching; 2 ms on 20x20) and the mean decision, re-planning included,
+stays under 1 ms. Routing needs a distance field per viewpoint: past
 ``max_cells`` map cells (default 2500, a 50x50 map) binswarm falls back to the ``frontier``
 planner's decisions (coordinated frontier), about 0.3 ms on 200x200 maps with 50 robots.
 """
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import Any
 
@@ -106,7 +113,7 @@ class BinswarmParams:
     """Knobs; override with ``PlannerConfig(options={"binswarm": {...}})``."""
 
     replan_every: int = 0  # re-plan every this many steps; 0: by map size (see replan_cells)
-    replan_cells: int = 800  # replan_every 0: every ceil(map cells / replan_cells) steps (40x20: 1, 40x40: 2)
+    replan_cells: int = 800  # replan_every 0: every ceil((cells / replan_cells) ** 1.5) steps (40x20: 1, 40x40: 3)
     budget_replan_every: int = 1  # ... and this often while the budget is too short for the routes,
     budget_cells: int = 900  # on maps of at most this many cells (larger ones: as usual)
     fresh_every: int = 1  # a plan from scratch competes on re-planning steps that are multiples of this (0: never)
@@ -127,9 +134,11 @@ class BinswarmParams:
             viewpoint_kinds(kinds, "binswarm")  # a ValueError for an unknown kind
 
     def replan_interval(self, cells: int) -> int:
-        """Steps between re-plans on a map of ``cells`` cells: a re-plan's cost grows with the map,
-        so small maps afford one every step (which pays: the plan follows what was just sensed)."""
-        return self.replan_every or max(1, -(-cells // self.replan_cells))
+        """Steps between re-plans on a map of ``cells`` cells: a re-plan's work grows faster than
+        the map (more viewpoints, each with a distance field over more cells), so small maps
+        afford one every step (which pays: the plan follows what was just sensed) and larger ones
+        space them out to keep the mean decision time flat."""
+        return self.replan_every or max(1, math.ceil((cells / self.replan_cells) ** 1.5))
 
     @classmethod
     def from_options(cls, options: dict[str, Any]) -> "BinswarmParams":

@@ -67,7 +67,7 @@ def test_later_robots_follow_the_plan_in_the_token():
     msgpack.packb(token.extra)  # what travels on the bus
 
 
-@pytest.mark.parametrize("size,replanning_steps", [(20, [0, 1, 2, 3, 4, 5]), (40, [0, 2, 4])])
+@pytest.mark.parametrize("size,replanning_steps", [(20, [0, 1, 2, 3, 4, 5]), (40, [0, 3])])
 def test_the_token_carries_a_plan_at_the_map_sizes_cadence(size, replanning_steps):
     scenario = build_scenario(f"random:{size}x{size}:seed=3", robots=3, seed=0, steps=45)
     planner = make_planner("binswarm")
@@ -142,7 +142,7 @@ def test_params_are_checked():
 
 def test_the_replanning_cadence_follows_the_map_size():
     params = BinswarmParams()
-    assert [params.replan_interval(w * h) for w, h in ((20, 20), (40, 20), (40, 30), (40, 40))] == [1, 1, 2, 2]
+    assert [params.replan_interval(w * h) for w, h in ((20, 20), (40, 20), (40, 30), (40, 40))] == [1, 1, 2, 3]
     assert BinswarmParams(replan_every=7).replan_interval(400) == 7  # a fixed cadence overrides it
     with pytest.raises(ValueError, match="viewpoint set"):
         BinswarmParams.from_options({"binswarm": {"viewpoints": "spiral"}})

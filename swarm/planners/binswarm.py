@@ -401,7 +401,7 @@ def target_of(plan: RoutePlan, robot: int, nxt: int, grid: PaddedGrid, reach: La
 class BinswarmPlanner(Planner):
     name = "binswarm"
     reads_budget = True  # budget mode trims the routes (the bench runs it with the paper's budget too)
-    step_deadline_s = 2.0  # a re-planning decision takes up to ~100 ms on 40x40 (budget mode), more under load
+    step_deadline_s = 2.0  # a re-planning decision takes up to ~40 ms on 40x40 (budget mode), more under load
 
     def __init__(self, config=None) -> None:
         super().__init__(config)

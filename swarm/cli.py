@@ -364,7 +364,7 @@ def build_parser() -> Parser:
     p.add_argument("--run", default=None, metavar="RUN", help="run id (default: time + random suffix)")
     p.add_argument("--deadline", type=float, default=None, metavar="S",
                    help="per-step deadline in seconds (default 1; 2 for binswarm, whose re-planning steps take up "
-                        "to ~100 ms): a robot that misses it stays for that step, and a quarter of it is "
+                        "to ~40 ms): a robot that misses it stays for that step, and a quarter of it is "
                         "how long a robot waits for a silent peer before going around it")
     p.add_argument("--join-timeout", type=float, default=60.0, metavar="S",
                    help="how long the world waits for all robots to join (default 60)")

@@ -32,13 +32,19 @@ TOLERANCE = 1e-12  # a move must lower the objective by more than this
 
 
 @njit(cache=True)
+def _neighbours(stride: int) -> np.ndarray:
+    """Flat offsets of the 8 neighbours on a padded map of row length ``stride``."""
+    return np.array([-stride - 1, -stride, -stride + 1, -1, 1, stride - 1, stride, stride + 1])
+
+
+@njit(cache=True)
 def bfs_fields(passable: np.ndarray, stride: int, sources: np.ndarray, inf: int) -> np.ndarray:
     """Moves on the 8-connected free grid from every source to every flat index of a padded map
     (its border row and column blocked): int16 (S, size), ``inf`` where unreachable."""
     size = passable.size
     dist = np.full((sources.size, size), inf, np.int16)
     queue = np.empty(size, np.int64)
-    steps = np.array([-stride - 1, -stride, -stride + 1, -1, 1, stride - 1, stride, stride + 1])
+    steps = _neighbours(stride)
     for s in range(sources.size):
         d = dist[s]
         d[sources[s]] = 0
@@ -62,7 +68,7 @@ def flood(passable: np.ndarray, stride: int, sources: np.ndarray) -> np.ndarray:
     """The passable cells 8-connected to any source (the sources included)."""
     reach = np.zeros(passable.size, np.bool_)
     queue = np.empty(passable.size, np.int64)
-    steps = np.array([-stride - 1, -stride, -stride + 1, -1, 1, stride - 1, stride, stride + 1])
+    steps = _neighbours(stride)
     tail = 0
     for s in sources:
         if not reach[s]:

@@ -101,9 +101,13 @@ def distance_fields(geo: Geometry, sources: np.ndarray) -> np.ndarray:
 # --------------------------------------------------------------------------- viewpoint sets
 
 
-def greedy_complete(geo: Geometry, chosen: list[int], uncovered: np.ndarray) -> list[int]:
-    """Add the passable cell covering the most uncovered cells until none is left (ties: the lowest
-    flat index, a row-major scan; compiled: :func:`swarm.route_kernels.greedy_cover`)."""
+def greedy_complete(geo: Geometry, chosen: list[int]) -> list[int]:
+    """``chosen`` and then, until every cell to cover is in some window, the passable cell covering
+    the most cells still uncovered (ties: the lowest flat index, a row-major scan; compiled:
+    :func:`swarm.route_kernels.greedy_cover`)."""
+    uncovered = geo.need.copy()
+    if chosen:
+        uncovered[(np.asarray(chosen, np.int64)[:, None] + geo.window).ravel()] = False
     return list(chosen) + route_kernels.greedy_cover(geo.passable, geo.window, geo.stride, uncovered).tolist()
 
 
@@ -154,17 +158,13 @@ def viewpoint_sets(geo: Geometry, kinds: tuple[str, ...], min_run: int = 3) -> l
     """
     out: list[tuple[str, list[int]]] = []
     if "greedy" in kinds:
-        out.append(("greedy", prune(geo, greedy_complete(geo, [], geo.need))))
+        out.append(("greedy", prune(geo, greedy_complete(geo, []))))
     if "lanes" in kinds:
         inside = (geo.row >= 0) & (geo.row < geo.h) & (geo.col >= 0) & (geo.col < geo.w)
         for name, key, step in (("lanes-", geo.row - geo.col, geo.stride + 1),
                                 ("lanes+", geo.row + geo.col, geo.stride - 1)):
             k = min(range(5), key=lambda k: (int(((key % 5 == k) & inside & ~geo.passable).sum()), k))
-            chosen = lane_runs(geo, key % 5 == k, step, min_run)
-            covered = np.zeros(geo.size, bool)
-            for v in chosen:
-                covered[v + geo.window] = True
-            chosen = greedy_complete(geo, chosen, geo.need & ~covered)
+            chosen = greedy_complete(geo, lane_runs(geo, key % 5 == k, step, min_run))
             out.append((f"{name}{k}", prune(geo, chosen)))
     return out
 

@@ -34,9 +34,9 @@ What it adds
    cover), inserted where they add least; local search then improves the routes starting from
    them. A plan from scratch competes with the repaired one; each is *rehearsed* on the belief's
    map (unknown cells free) with the real order and legality rules, and the fresh one is kept
-   only when it finishes sooner (6 % of the re-plans of 20 runs on 20x20). Adopting fresh plans
-   unconditionally was tried during development and was clearly worse: the robots change their
-   minds too often and leave half-swept regions behind. A re-plan's work grows faster than the
+   only when it finishes sooner (in 23 % of the re-plans with cells left, 20 runs on 20x20).
+   Adopting fresh plans unconditionally was tried during development and was clearly worse: the
+   robots change their minds too often and leave half-swept regions behind. A re-plan's work grows faster than the
    map, so the default cadence follows its size: every ``ceil((cells / replan_cells) ** 1.5)``
    steps, i.e. every step up to 40x20, every second on 40x30, every third on 40x40
    (``replan_every`` fixes it instead). Re-planning every step with a fresh plan competing,
@@ -235,13 +235,9 @@ def _solve(geo: Geometry, fields_: Fields, routes: list[list[int]] | None, extra
 def repair_viewpoints(geo: Geometry, routes: list[list[int]]) -> tuple[list[list[int]], list[int]]:
     """(the routes' viewpoints that still sense something to cover and are reachable, the new
     viewpoints (greedy cover) for the cells none of those covers)."""
-    window = geo.window
-    kept = [[v for v in r if geo.passable[v] and geo.need[v + window].any()] for r in routes]
-    covered = np.zeros(geo.size, bool)
-    for r in kept:
-        for v in r:
-            covered[v + window] = True
-    return kept, greedy_complete(geo, [], geo.need & ~covered)
+    kept = [[v for v in r if geo.passable[v] and geo.need[v + geo.window].any()] for r in routes]
+    held = [v for r in kept for v in r]
+    return kept, greedy_complete(geo, held)[len(held):]
 
 
 def candidates(geo: Geometry, previous: list[list[int]] | None, with_fresh: bool,

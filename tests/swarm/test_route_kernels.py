@@ -267,7 +267,7 @@ def test_greedy_cover_and_prune_equal_their_reference(seed, seen):
     from swarm.routing import greedy_complete, prune
 
     geo, rng = sensed_map(seed, seen)
-    picks = greedy_complete(geo, [], geo.need)
+    picks = greedy_complete(geo, [])
     assert picks == reference_greedy(geo, geo.need)
     covered = np.zeros(geo.size, bool)
     for v in picks:

@@ -279,7 +279,10 @@ def cmd_replay(args: argparse.Namespace) -> int:
             verdict = ("all match" if v.ok else f"{len(v.mismatches)} mismatches" if v.mismatches
                        else "nothing to verify (no complete step recorded)")
             tail = "" if v.unverified_tail is None else f" (truncated: steps from {v.unverified_tail} on not recorded whole)"
-            print(f"{args.file}: {v.decisions} decisions and {v.tokens} tokens re-run with the core: {verdict}{tail}")
+            n_skip = len(v.skipped)
+            skipped = f" ({n_skip} turn{'s' if n_skip != 1 else ''} of robots that made no move gone around)" if n_skip else ""
+            print(f"{args.file}: {v.decisions} decisions and {v.tokens} tokens re-run with the core: "
+                  f"{verdict}{skipped}{tail}")
             return 0 if v.ok else 1
         sent = replay.publish(rec, args.speed, args.listen, args.wait)
     except RecordingError as e:

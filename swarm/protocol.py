@@ -75,6 +75,19 @@ def key_obs_query(run: str, robot: int | str = "*") -> str:
     return f"{root(run)}/world/obs/{robot}"
 
 
+def key_obs_served(run: str, robot: int | str = "*") -> str:
+    """World -> all: an observation the world served through :func:`key_obs_query`, published
+    once, so that a recording holds every observation a decision was made on (the robot's own
+    never reached the bus when it died or froze before publishing it)."""
+    return f"{root(run)}/world/served/obs/{robot}"
+
+
+def key_state_served(run: str) -> str:
+    """World -> all: the state the world served through :func:`key_state`, published once per
+    step, so that a recording holds what a resynchronised robot planned on."""
+    return f"{root(run)}/world/served/state"
+
+
 def key_state(run: str) -> str:
     """Queryable (world): the shared map and BIN after the current step's sensing, for a robot
     that resumes, restarts or rejoins."""
@@ -370,21 +383,32 @@ class MoveMsg:
     #: where this robot's step went, in ms: "sense" (query), "exchange" (waiting for everyone's
     #: observations + BIN update), "token" (waiting for the predecessor), "decide" (planning)
     timing: dict[str, float] = field(default_factory=dict)
+    #: the robots the decision chain went around for this decision (it planned on the input of
+    #: the first of them), and those of them whose moves it kept clear of; empty normally
+    around: list[int] = field(default_factory=list)
+    kept: list[int] = field(default_factory=list)
 
     TIMING_KEYS: ClassVar[tuple[str, ...]] = ("sense", "exchange", "token", "decide")
 
     def body(self) -> dict[str, Any]:
-        return {"robot": self.robot, "step": self.step, "cell": list(self.cell),
-                "path": [list(c) for c in self.path], "timing": self.timing}
+        out = {"robot": self.robot, "step": self.step, "cell": list(self.cell),
+               "path": [list(c) for c in self.path], "timing": self.timing}
+        if self.around:
+            out.update(around=list(self.around), kept=list(self.kept))
+        return out
 
     @classmethod
     def parse(cls, b: dict, limits: Limits) -> "MoveMsg":
         timing = _dict(b.get("timing", {}), "timing")
         if not set(timing) <= set(cls.TIMING_KEYS):
             raise ProtocolError("timing: unknown keys")
+        around = [limits.robot(r, "around") for r in _list(b.get("around", []), "around", 4096)]
+        kept = [limits.robot(r, "kept") for r in _list(b.get("kept", []), "kept", 4096)]
+        if not set(kept) <= set(around):
+            raise ProtocolError("kept: robots that were not gone around")
         return cls(limits.robot(b.get("robot")), limits.step(b.get("step")), _cell(b.get("cell"), "cell", limits.shape),
                    _cells(b.get("path"), "path", limits.shape, 64, slack=8),
-                   {k: _float(v, "timing") for k, v in timing.items()})
+                   {k: _float(v, "timing") for k, v in timing.items()}, around, kept)
 
 
 @dataclass(frozen=True)

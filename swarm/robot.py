@@ -18,6 +18,7 @@ import numpy as np
 
 from swarm import protocol as P
 from swarm.belief import Belief, Observation
+from swarm.bin import BinParams
 from swarm.cooperation import Token, decision_order, record_decision
 from swarm.geometry import heading_of
 from swarm.planners import DecisionContext, make_planner, take_turn
@@ -45,6 +46,33 @@ def token_from_msg(msg: P.TokenMsg, shape: tuple[int, int], lo: float, hi: float
                  None if msg.vbin_q is None else P.unpack_float_grid(msg.vbin_q, shape, lo, hi),
                  None if msg.vbin_searched is None else P.unpack_bool_grid(msg.vbin_searched, shape),
                  dict(msg.extra))
+
+
+def token_around(step: int, order: list[int], held: P.TokenMsg | None, skipped: list[int],
+                 moves: dict[int, P.MoveMsg], shape: tuple[int, int], lo: float, hi: float) -> Token:
+    """The token a robot plans on when the chain goes around the ``skipped`` robots: the input
+    of the first of them (``held``; None: it was first in the order) plus the moves any of them
+    did make, so that nobody collides with those. `swarm replay --verify` rebuilds it the same way."""
+    token = Token(step, order) if held is None else token_from_msg(held, shape, lo, hi)
+    for robot in skipped:
+        move = moves.get(robot)
+        if move is not None:
+            record_decision(token, robot, move.cell, tuple(move.path))
+    return token
+
+
+def kept_moves(skipped: list[int], moves: dict[int, P.MoveMsg]) -> list[int]:
+    """The skipped robots whose moves :func:`token_around` keeps clear of."""
+    return [r for r in skipped if r in moves]
+
+
+def resynced(st: P.StateMsg, robot: int, shape: tuple[int, int], params: BinParams) -> tuple[Belief, int | None]:
+    """(the belief, the heading) a robot resumes with from the world's state (`swarm replay
+    --verify` rebuilds a resynchronised robot the same way)."""
+    belief = Belief(P.unpack_bool_grid(st.searched, shape), P.unpack_bool_grid(st.obstacle, shape),
+                    P.unpack_float_grid(st.q, shape, -params.D, params.B), params)
+    h = st.headings[robot]
+    return belief, (None if h < 0 else h)
 
 
 def observation_of(msg: P.ObservationMsg) -> Observation:
@@ -120,6 +148,7 @@ class RobotProcess:
         self.config: P.RunConfig | None = None
         self.last_move: P.MoveMsg | None = None
         self.skips = 0  # predecessors skipped
+        self.around: tuple[list[int], list[int]] = ([], [])  # this step's decision: robots gone around, moves kept
 
     # -- waiting ---------------------------------------------------------------------------
     def pump(self, ready, what: str, timeout: float | None = None, fail: bool = True):
@@ -157,8 +186,10 @@ class RobotProcess:
         return self.query_world(P.key_config(self.bus.run), None, P.RunConfig, "no world for this run")
 
     # -- one step's pieces -----------------------------------------------------------------
-    def gather(self, step: int, wanted: set[int], wait_s: float) -> dict[int, P.ObservationMsg]:
-        """Everyone's observation of the step; the ones that do not arrive come from the world."""
+    def gather(self, step: int, wanted: set[int], wait_s: float) -> dict[int, P.ObservationMsg] | None:
+        """Everyone's observation of the step; the ones that do not arrive come from the world.
+        None when the world has moved on meanwhile (this robot was frozen or slow): a decision on
+        part of the step's observations would be stale and would not be the core's."""
         have = lambda: self.mail.obs.get(step) if wanted <= set(self.mail.obs.get(step, {})) else None  # noqa: E731
         got = self.pump(have, f"observations of step {step}", timeout=wait_s, fail=False)
         if got is None:
@@ -166,8 +197,9 @@ class RobotProcess:
             for i in sorted(wanted - set(got)):
                 obs = self.query_world(P.key_obs_query(self.bus.run, i), P.SenseRequest(i, step), P.ObservationMsg,
                                        f"observation of robot {i}")
-                if obs.step == step:
-                    got[i] = obs
+                if obs.step != step:
+                    return None
+                got[i] = obs
         return got
 
     def token_for(self, step: int, order: list[int], shape, lo: float, hi: float, wait_s: float) -> Token:
@@ -181,6 +213,7 @@ class RobotProcess:
         recorded in the token so that nobody collides with them.
         """
         me = order.index(self.robot)
+        self.around = ([], [])
         if me == 0:
             return Token(step, order)
         t0 = time.monotonic()
@@ -202,26 +235,21 @@ class RobotProcess:
 
     def take_over(self, step: int, order: list[int], j: int, me: int, shape, lo: float, hi: float) -> Token:
         """Plan on the input of ``order[j]`` as if ``order[j:me]`` had not been there."""
-        msg = self.mail.tokens.get((step, order[j])) if j > 0 else None
-        token = Token(step, order) if msg is None else token_from_msg(msg, shape, lo, hi)
-        for skipped in order[j:me]:
-            move = self.mail.moves.get((step, skipped))
-            if move is not None:  # it did decide: keep its cell out of everyone's way
-                record_decision(token, skipped, move.cell, tuple(move.path))
+        held = self.mail.tokens.get((step, order[j])) if j > 0 else None
+        moves = {r: m for (k, r), m in self.mail.moves.items() if k == step}
+        token = token_around(step, order, held, order[j:me], moves, shape, lo, hi)
+        self.around = (order[j:me], kept_moves(order[j:me], moves))  # goes into this step's move
         self.skips += me - j
         log.warning("robot %d: step %d: went around %s in the decision chain", self.robot, step, order[j:me])
         return token
 
-    def resync(self, step: int, shape, config) -> tuple[Belief, int | None]:
-        """The shared map and BIN after ``step``'s sensing, from the world."""
+    def resync(self, step: int, shape, config) -> tuple[Belief, int | None] | None:
+        """The shared map and BIN after ``step``'s sensing, from the world (None: it is past that step)."""
         st = self.query_world(P.key_state(self.bus.run), P.SenseRequest(self.robot, step), P.StateMsg, "state")
         if st.step != step:
-            raise RobotError(f"robot {self.robot}: the world is at step {st.step}, not {step}")
-        belief = Belief(P.unpack_bool_grid(st.searched, shape), P.unpack_bool_grid(st.obstacle, shape),
-                        P.unpack_float_grid(st.q, shape, -config.bin.D, config.bin.B), config.bin)
-        h = st.headings[self.robot]
+            return None  # the world moved on meanwhile
         log.warning("robot %d: resynchronised at step %d", self.robot, step)
-        return belief, (None if h < 0 else h)
+        return resynced(st, self.robot, shape, config.bin)
 
     def send_token(self, token: Token, succ: int, shape) -> None:
         f = self.faults
@@ -279,10 +307,17 @@ class RobotProcess:
             t_sensed = time.perf_counter()
             if obs.step != k or obs.cell != here:
                 step = k + 1 if obs.step > k else k
-                continue  # the world moved on while we asked: take the next event
+                belief = None  # the world moved on while we asked: take the next event, and resync then
+                continue
             self.bus.publish(P.key_obs(run, self.robot), obs)
             if belief is None and k > 0:
-                belief, heading = self.resync(k, shape, config)
+                state = self.resync(k, shape, config)
+                if state is None:
+                    log.warning("robot %d: the world moved on while it resynchronised at step %d: it sits the "
+                                "step out", self.robot, k)
+                    step = k + 1
+                    continue
+                belief, heading = state
             else:
                 if belief is None:
                     belief = Belief.empty(shape, config.bin)
@@ -290,6 +325,11 @@ class RobotProcess:
                     d = heading_of((here[0] - prev_cell[0], here[1] - prev_cell[1]))
                     heading = d if d is not None else heading
                 got = self.gather(k, {i for i in range(cfg.robots) if alive[i]}, wait_s)
+                if got is None:
+                    log.warning("robot %d: the world moved on while it gathered step %d: it sits the step out",
+                                self.robot, k)
+                    step, belief = k + 1, None
+                    continue
                 for i in sorted(got):
                     belief.apply(observation_of(got[i]))
                 belief.update_bin()
@@ -304,7 +344,7 @@ class RobotProcess:
             timing = {"sense": t_sensed - t_start, "exchange": t_merged - t_sensed, "token": t0 - t_merged,
                       "decide": t_done - t0}
             self.last_move = P.MoveMsg(self.robot, k, decision.next_cell(here), list(decision.path),
-                                       {key: v * 1e3 for key, v in timing.items()})
+                                       {key: v * 1e3 for key, v in timing.items()}, *self.around)
             self.bus.publish(P.key_move(run, self.robot), self.last_move)
             me = order.index(self.robot)
             if me + 1 < len(order):

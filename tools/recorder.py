@@ -109,8 +109,9 @@ def publish_time(sample: zenoh.Sample, data: bytes) -> int:
 
 
 class RecorderProcess:
-    def __init__(self, session: zenoh.Session, run: str, sink: McapSink) -> None:
+    def __init__(self, session: zenoh.Session, run: str, sink: McapSink, secret: bytes | None = None) -> None:
         self.session, self.run, self.sink = session, run, sink
+        self.secret = secret
         self.inbox: "queue.Queue[Sample]" = queue.Queue()
         self.stop = threading.Event()
         self.done_at: float | None = None
@@ -126,6 +127,15 @@ class RecorderProcess:
         data = msgpack.packb({"alive": sample.kind == zenoh.SampleKind.PUT})
         self.inbox.put(Sample(str(sample.key_expr), KIND_LIVELINESS, data, now, now))
 
+    def is_done(self, s: Sample) -> bool:
+        """Whether a sample on the done key is the run's own result, which ends the recording
+        (a rogue's garbage or spoof there must not: the recording would stop mid-run)."""
+        try:
+            P.decode(s.data, self.run, s.key, expect=P.DoneMsg, secret=self.secret)
+        except P.ProtocolError:
+            return False
+        return True
+
     def run_loop(self) -> int:
         self.handles.append(self.session.declare_subscriber(P.key_all(self.run), self.on_sample))
         self.handles.append(self.session.liveliness().declare_subscriber(
@@ -136,7 +146,7 @@ class RecorderProcess:
             try:
                 s = self.inbox.get(timeout=0.2)
                 self.sink.write(s)
-                if s.key == done_key and self.done_at is None:
+                if s.key == done_key and self.done_at is None and self.is_done(s):
                     self.done_at = time.monotonic()
             except queue.Empty:
                 pass
@@ -165,7 +175,7 @@ def main(connect: list[str], run: str, out: str, meta_json: str, map_spec: str |
     map_text = format_map(load_map(map_spec)) if map_spec else None
     session = open_session("client", connect=connect)
     sink = McapSink(Path(out), meta, map_text)
-    rec = RecorderProcess(session, run, sink)
+    rec = RecorderProcess(session, run, sink, P.secret_from_env())
     signal.signal(signal.SIGTERM, lambda *_: rec.stop.set())
     signal.signal(signal.SIGINT, lambda *_: rec.stop.set())
     try:

@@ -4,8 +4,14 @@
   (``--listen``, default a free loopback port), with the recorded spacing divided by
   ``--speed``; liveliness tokens come and go as they did. A live subscriber sees the run again.
 * ``--verify`` re-runs every robot's decision from the recorded inputs -- the step event, the
-  observations, the token it received -- with the core, and checks that the recorded move and
-  the token it handed on (VBIN bit for bit, decided cells, planned paths, planner data) match.
+  observations (a robot's own, or the copy the world served to peers that missed it), the token
+  it received -- with the core, and checks that the recorded move and the token it handed on
+  (VBIN bit for bit, decided cells, planned paths, planner data) match. A robot that made no
+  move (it died or froze) is skipped, as the swarm went around it; the robot after it planned on
+  a token rebuilt as it did (:func:`swarm.robot.token_around`). A robot that made no move the
+  step before resynchronised: it plans on the state the world served (recorded, as every served
+  reply is) and, if its process was restarted (its liveliness token went away), with an empty
+  planner memory.
 """
 
 from __future__ import annotations
@@ -24,7 +30,7 @@ from swarm.cooperation import Token, decision_order
 from swarm.geometry import heading_of
 from swarm.planners import DecisionContext, make_planner, take_turn
 from swarm.planners.base import config_from_dict
-from swarm.robot import observation_of, token_from_msg, token_to_msg
+from swarm.robot import observation_of, resynced, token_around, token_from_msg, token_to_msg
 from tools.recording import KIND_LIVELINESS, Recording, RecordingError, read_recording
 
 log = logging.getLogger(__name__)
@@ -35,6 +41,7 @@ class Verification:
     decisions: int = 0
     tokens: int = 0
     mismatches: list[str] = field(default_factory=list)
+    skipped: list[tuple[int, int]] = field(default_factory=list)  # (step, robot): no move recorded, gone around
     unverified_tail: int | None = None  # first step of a truncated recording's incomplete tail
 
     @property
@@ -45,17 +52,23 @@ class Verification:
 @dataclass
 class StepInputs:
     event: P.StepMsg | None = None
+    event_ns: int = 0  # when the step event was recorded
     obs: dict[int, P.ObservationMsg] = field(default_factory=dict)
     tokens: dict[int, P.TokenMsg] = field(default_factory=dict)
     moves: dict[int, P.MoveMsg] = field(default_factory=dict)
+    state: P.StateMsg | None = None  # the state the world served to a robot that resynchronised
 
 
 def index_by_step(rec: Recording) -> dict[int, StepInputs]:
     steps: dict[int, StepInputs] = defaultdict(StepInputs)
-    for _, env in rec.envelopes():
+    for r, env in rec.envelopes():
         m = env.msg
         if isinstance(m, P.StepMsg):
+            if steps[m.step].event is None:
+                steps[m.step].event_ns = r.log_time
             steps[m.step].event = m
+        elif isinstance(m, P.StateMsg):
+            steps[m.step].state = m
         elif isinstance(m, P.ObservationMsg):
             steps[m.step].obs[m.robot] = m
         elif isinstance(m, P.TokenMsg):
@@ -76,6 +89,24 @@ def tokens_equal(a: P.TokenMsg, b: P.TokenMsg) -> str | None:
     return None
 
 
+def token_gone_around(k: int, order: list[int], idx: int, move: P.MoveMsg, inputs: StepInputs,
+                      shape: tuple[int, int], lo: float, hi: float) -> Token | str:
+    """The token robot ``order[idx]`` planned on when the chain went around ``move.around`` (as
+    RobotProcess.take_over built it: the input of the first of them, the kept moves), or what is
+    wrong with the record. The token it was late to receive, if any, is recorded too: not that one."""
+    first, me = move.around[0], order[idx]
+    if first not in order[:idx] or move.around != order[order.index(first):idx]:
+        return f"robot {me} went around {move.around}, not the robots just before it"
+    held = None
+    if first != order[0]:
+        held = inputs.tokens.get(first)
+        if held is None:
+            return f"no token recorded for robot {first}, whose input robot {me} planned on"
+    if not set(move.kept) <= set(inputs.moves):
+        return f"robot {me} kept clear of the moves of {move.kept}, not all recorded"
+    return token_around(k, order, held, move.around, {i: inputs.moves[i] for i in move.kept}, shape, lo, hi)
+
+
 def verify(rec: Recording) -> Verification:
     grid = rec.grid()
     if grid is None or "algorithm" not in rec.meta:
@@ -92,6 +123,12 @@ def verify(rec: Recording) -> Verification:
     lo, hi = -config.bin.D, config.bin.B
     out = Verification()
     steps = index_by_step(rec)
+    downs = defaultdict(list)  # robot -> when its liveliness token went away (its process ended)
+    for r, alive in rec.liveliness():
+        robot = P.robot_of_role(r.topic.rsplit("/", 1)[-1])
+        if robot is not None and not alive:
+            downs[robot].append(r.log_time)
+    last_decided: dict[int, int] = {}  # robot -> the last step it made a move
     for k in sorted(steps):
         inputs = steps[k]
         ev = inputs.event
@@ -118,7 +155,26 @@ def verify(rec: Recording) -> Verification:
             beliefs[i].update_bin()
         order = decision_order(positions, seed, k, alive)
         for idx, r in enumerate(order):
-            if idx == 0:
+            move = inputs.moves.get(r)
+            if move is None:  # it never decided (it died or froze): the chain went around it
+                out.skipped.append((k, r))
+                continue
+            if k > 0 and last_decided.get(r) != k - 1:
+                # it made no move the step before (frozen, counted out, restarted): it resynchronised
+                if inputs.state is None:
+                    out.mismatches.append(f"step {k}: robot {r} resynchronised, but no state was recorded")
+                    continue
+                beliefs[r], headings[r] = resynced(inputs.state, r, shape, config.bin)
+                since = steps[last_decided[r]].event_ns if r in last_decided else 0
+                if any(since < t <= inputs.event_ns for t in downs[r]):
+                    memory[r] = {}  # a new process: what the planner kept is gone
+            last_decided[r] = k
+            if move.around:
+                token = token_gone_around(k, order, idx, move, inputs, shape, lo, hi)
+                if isinstance(token, str):
+                    out.mismatches.append(f"step {k}: {token}")
+                    continue
+            elif idx == 0:
                 token = Token(k, order)
             elif r in inputs.tokens:
                 token = token_from_msg(inputs.tokens[r], shape, lo, hi)
@@ -132,10 +188,7 @@ def verify(rec: Recording) -> Verification:
             ctx = DecisionContext(r, k, seed, positions, beliefs[r], headings[r], memory[r], budget)
             decision = take_turn(planner, ctx, token)
             out.decisions += 1
-            move = inputs.moves.get(r)
-            if move is None:
-                out.mismatches.append(f"step {k}: no move recorded for robot {r}")
-            elif move.cell != decision.next_cell(here) or [tuple(c) for c in move.path] != list(decision.path):
+            if move.cell != decision.next_cell(here) or [tuple(c) for c in move.path] != list(decision.path):
                 out.mismatches.append(f"step {k}: robot {r} recorded {move.cell}, the core decides {decision.next_cell(here)}")
             if idx + 1 < len(order):
                 succ = order[idx + 1]

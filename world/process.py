@@ -64,6 +64,8 @@ class WorldProcess:
         self.observations: dict[int, P.ObservationMsg] = {}
         self.state_msg: P.StateMsg | None = None
         self._lock = threading.Lock()  # queries arrive on zenoh threads
+        self._served: set[tuple[int, int]] = set()  # (step, robot; -1: the state) of replies served on request
+        self._to_serve: list[tuple[str, P.ObservationMsg | P.StateMsg]] = []  # ... not yet published (key, message)
         self.present: set[int] = set()  # robots whose liveliness token is up
         self.roles: set[str] = set()
         self.belief = Belief.empty(self.shape, config.bin)
@@ -96,16 +98,35 @@ class WorldProcess:
         self.reply_obs(query, req.robot)
 
     def on_obs(self, query: zenoh.Query) -> None:
-        """Any robot may fetch a peer's observation of the current step that it missed."""
+        """Any robot may fetch a peer's observation of the current step that it missed. A reply
+        is not a published sample (a recorder never sees it), so it is also published, once."""
         env = self.request(query)
         if env is not None and P.robot_of_role(env.sender) is not None:
-            self.reply_obs(query, env.msg.robot)
+            obs = self.reply_obs(query, env.msg.robot)
+            if obs is not None:
+                self.serve_once((obs.step, obs.robot), P.key_obs_served(self.bus.run, obs.robot), obs)
 
-    def reply_obs(self, query: zenoh.Query, robot: int) -> None:
+    def serve_once(self, what: tuple[int, int], key: str, msg: P.ObservationMsg | P.StateMsg) -> None:
+        """Queue a served reply for publishing, the first time it is served (zenoh threads)."""
+        with self._lock:
+            if what not in self._served:
+                self._served.add(what)
+                self._to_serve.append((key, msg))
+
+    def reply_obs(self, query: zenoh.Query, robot: int) -> P.ObservationMsg | None:
         with self._lock:
             obs = self.observations.get(robot)
         if obs is not None:
             self.bus.reply(query, obs)
+        return obs
+
+    def publish_served(self) -> None:
+        """Publish the replies served since the last call (main thread: the bus's encoder is not
+        shared with zenoh's threads)."""
+        with self._lock:
+            pending, self._to_serve = self._to_serve, []
+        for key, msg in pending:
+            self.bus.publish(key, msg)
 
     def on_state(self, query: zenoh.Query) -> None:
         env = self.request(query)
@@ -115,6 +136,7 @@ class WorldProcess:
             st = self.state_msg
         if st is not None:
             self.bus.reply(query, st)
+            self.serve_once((st.step, -1), P.key_state_served(self.bus.run), st)
 
     # -- the steps -----------------------------------------------------------------------------
     def sense_all(self, record: bool = True) -> None:
@@ -169,6 +191,7 @@ class WorldProcess:
 
     def drain(self, timeout: float) -> P.MoveMsg | None:
         """Handle one inbox item: liveliness changes are noted, moves are returned."""
+        self.publish_served()
         try:
             item = self.bus.inbox.get(timeout=timeout)
         except queue.Empty:

@@ -1,5 +1,6 @@
 """Faults in a real swarm: every run finishes, stays legal, keeps most of the clean run's
-coverage, leaves no process behind, and its recording reads."""
+coverage, leaves no process behind, and its recording reads and holds every input a decision
+was made on (`swarm replay --verify` re-runs them all)."""
 
 from __future__ import annotations
 
@@ -10,6 +11,7 @@ import pytest
 from swarm.metrics import coverage_curve
 from tools.analyse import analyse_file
 from tools.recording import read_recording
+from tools.replay import verify
 
 SCENARIO = ["--map", "random:20x20:seed=4", "--robots", "4", "--seed", "3", "--steps", "30"]
 #: For faults whose recovery takes longer than a short run lasts (a process start is ~0.5 s).
@@ -73,6 +75,15 @@ def check(doc: dict, clean: dict, spec: str, mcap) -> None:
     assert rec.records
     a = analyse_file(mcap)
     assert a.doc["steps"] == 30 and a.doc["coverage"] == doc["coverage"]
+    assert_verifies(mcap)
+
+
+def assert_verifies(mcap) -> list[tuple[int, int]]:
+    """Every recorded decision re-runs to the recorded move and token; returns the (step, robot)
+    turns gone around (robots that made no move)."""
+    v = verify(read_recording(mcap))
+    assert v.ok, v.mismatches[:5]
+    return v.skipped
 
 
 def test_robot_death(swarm_runner, clean):
@@ -84,6 +95,9 @@ def test_robot_death(swarm_runner, clean):
     assert 9 <= dead["died_at"] <= 12 and len(dead["path"]) == dead["died_at"] + 1
     assert all("died_at" not in r for i, r in enumerate(doc["robots"]) if i != 1)
     assert "robot1 died" in err
+    # the turn it never took is the only one missing: its observation of that step (which the
+    # others fetched from the world) and the token the next robot took over are in the recording
+    assert [r for _, r in assert_verifies(mcap)] == [1]
 
 
 def test_robot_freeze(swarm_runner):
@@ -105,6 +119,7 @@ def test_robot_freeze(swarm_runner):
     path = np.array(frozen["path"])
     assert (np.abs(np.diff(path[-50:], axis=0)).max(axis=1) > 0).any()  # moving again after the freeze
     assert analyse_file(mcap).doc["coverage"] == doc["coverage"]
+    assert_verifies(mcap)  # resynchronised on the state the world served, which is recorded
 
 
 def test_robot_restart(swarm_runner):
@@ -119,6 +134,7 @@ def test_robot_restart(swarm_runner):
     path = np.array(doc["robots"][0]["path"])
     assert len(path) == 251 and (np.abs(np.diff(path[-50:], axis=0)).max(axis=1) > 0).any()
     assert analyse_file(mcap).doc["coverage"] == doc["coverage"]
+    assert_verifies(mcap)  # the new process: the world's state and an empty planner memory
 
 
 def test_world_restart(swarm_runner, clean):
@@ -156,6 +172,9 @@ def test_garbage_everywhere_changes_nothing(swarm_runner, clean):
     a = analyse_file(mcap)
     assert a.doc["message_totals"]["invalid"] > 100  # the garbage was there, and was refused
     assert a.doc["gaps"] == 0 and a.doc["duplicates"] == 0
+    # garbage on the done key did not end the recording early: it holds the whole run
+    assert a.doc["steps"] == 30 and a.doc["coverage"] == doc["coverage"]
+    assert assert_verifies(mcap) == []
 
 
 def test_bad_fault_specs_are_one_line(swarm_runner):

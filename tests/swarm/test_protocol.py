@@ -30,6 +30,8 @@ def test_every_message_roundtrips():
         (obs(), "robot1", P.key_obs(RUN, 1)),
         (token, "robot1", P.key_token(RUN, 2)),
         (P.MoveMsg(1, 3, (4, 4), [(4, 4), (5, 5)], {"decide": 0.2}), "robot1", P.key_move(RUN, 1)),
+        (P.MoveMsg(1, 3, (4, 4), [], {}, around=[2, 0], kept=[2]), "robot1", P.key_move(RUN, 1)),
+        (obs(robot=2, cell=(5, 5)), "world", P.key_obs_served(RUN, 2)),
         (P.StepMsg(3, [(0, 0), (1, 1), (2, 2), (3, 3)], [True] * 4, 0.5), "world", P.key_step(RUN)),
         (P.DoneMsg({"steps": 3}), "world", P.key_done(RUN)),
         (P.SenseRequest(1, 3), "robot1", None),
@@ -90,6 +92,21 @@ def test_spoofed_sender_and_keys_are_refused():
         P.decode(payload, RUN, P.key_step(RUN), LIM)
     with pytest.raises(P.ProtocolError, match="not part"):
         P.decode(payload, RUN, f"binswarm/{RUN}/elsewhere", LIM)
+
+
+def test_a_move_names_only_robots_gone_around():
+    for around, kept in (([9], []), ([2], [3]), ("2", [])):
+        body = {**P.MoveMsg(1, 3, (4, 4), []).body(), "around": around, "kept": kept}
+        with pytest.raises(P.ProtocolError):
+            P.MoveMsg.parse(body, LIM)
+    assert "around" not in P.MoveMsg(1, 3, (4, 4), []).body()  # absent in the usual case
+
+
+def test_served_replies_belong_to_the_world():
+    payload = P.Encoder(RUN, "robot1").encode(obs(robot=1))
+    with pytest.raises(P.ProtocolError, match="owned by world"):
+        P.decode(payload, RUN, P.key_obs_served(RUN, 1), LIM)
+    assert P.owner_of_key(RUN, P.key_state_served(RUN)) == "world"
 
 
 def test_vbin_out_of_range_is_refused():

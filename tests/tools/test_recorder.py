@@ -70,3 +70,20 @@ def test_killed_recorder_leaves_a_readable_file(swarm_runner):
     assert len(steps) > 10 and steps == sorted(steps)
     lost_s = (killed_at - rec.records[-1].log_time) / 1e9
     assert lost_s < 1.5, f"lost {lost_s:.2f} s of traffic"
+
+
+def test_only_the_runs_own_result_ends_the_recording():
+    """A rogue's garbage or an unsigned spoof on the done key must not stop the recorder early."""
+    from tools.recorder import RecorderProcess, Sample
+    from tools.recording import KIND_SAMPLE
+
+    run, secret = "rec-run", bytes(range(16))
+    rec = RecorderProcess(None, run, None, secret)
+    key = P.key_done(run)
+    sample = lambda data: Sample(key, KIND_SAMPLE, data, 1, 1)  # noqa: E731
+    done = P.DoneMsg({"steps": 3})
+    assert rec.is_done(sample(P.Encoder(run, "world", secret).encode(done)))
+    assert not rec.is_done(sample(P.Encoder(run, "world").encode(done)))  # unsigned: a spoof
+    assert not rec.is_done(sample(b"\xc1garbage"))
+    assert not rec.is_done(sample(P.Encoder(run, "world", secret).encode(P.StepMsg(0, [(0, 0)], [True], 0.0))))
+    assert RecorderProcess(None, run, None).is_done(sample(P.Encoder(run, "world").encode(done)))  # no secret

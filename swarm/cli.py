@@ -191,7 +191,8 @@ def check_run_id(run: str) -> str:
 
 def cmd_launch(args: argparse.Namespace) -> int:
     from swarm.planners import planner_class
-    from swarm.supervisor import LaunchError, Supervisor, Terminated, install_signal_handlers, new_run_id, write_result
+    from swarm.supervisor import (LaunchError, Supervisor, Terminated, install_signal_handlers, new_run_id,
+                                  run_metadata, write_result)
 
     scenario = scenario_from(args)
     planner_config(args)  # validate parameters before anything starts
@@ -214,7 +215,7 @@ def cmd_launch(args: argparse.Namespace) -> int:
     sup = Supervisor(scenario, args.algorithm, algorithm_argv(args), args.listen, args.external_robots, run_id,
                      deadline_s=args.deadline, join_timeout_s=args.join_timeout,
                      progress=sys.stderr.isatty() and not args.quiet, record=record,
-                     record_meta=run_metadata(args, scenario, run_id), faults=faults)
+                     record_meta=run_metadata(run_id, scenario, args.algorithm, planner_config(args)), faults=faults)
     install_signal_handlers()
     try:
         result = sup.run()
@@ -244,16 +245,6 @@ def cmd_launch(args: argparse.Namespace) -> int:
     if sup.ready_at is not None:
         log.info("swarm up and ready in %.2f s", sup.ready_at - sup.started_at)
     return 0
-
-
-def run_metadata(args: argparse.Namespace, scenario, run_id: str) -> dict[str, str]:
-    """What a recording keeps about its run (string values, MCAP metadata)."""
-    from swarm.planners.base import config_to_dict
-
-    return {"run": run_id, "version": __version__, "command": " ".join(["swarm", *sys.argv[1:]]),
-            "seed": str(scenario.seed), "algorithm": args.algorithm, "map": scenario.grid.source,
-            "robots": str(scenario.robots), "steps": str(scenario.steps), "targets": str(len(scenario.targets)),
-            "starts": json.dumps(scenario.starts.tolist()), "params": json.dumps(config_to_dict(planner_config(args)))}
 
 
 def cmd_record(args: argparse.Namespace) -> int:

@@ -28,8 +28,10 @@ from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from swarm import __version__
 from swarm import protocol as P
 from swarm.faults import Fault
+from swarm.planners.base import PlannerConfig, config_to_dict
 from swarm.result import RunResult
 from swarm.scenario import Scenario
 from swarm.transport import Bus, free_port, open_session
@@ -79,6 +81,15 @@ class Child:
     role: str
     proc: subprocess.Popen
     reported: bool = False  # its exit has been handled
+
+
+def run_metadata(run_id: str, scenario: Scenario, algorithm: str, config: PlannerConfig) -> dict[str, str]:
+    """What a recording keeps about its run (string values, MCAP metadata): enough for `swarm
+    analyse` and `swarm replay --verify` to work from the file alone."""
+    return {"run": run_id, "version": __version__, "command": " ".join(["swarm", *sys.argv[1:]]),
+            "seed": str(scenario.seed), "algorithm": algorithm, "map": scenario.grid.source,
+            "robots": str(scenario.robots), "steps": str(scenario.steps), "targets": str(len(scenario.targets)),
+            "starts": json.dumps(scenario.starts.tolist()), "params": json.dumps(config_to_dict(config))}
 
 
 @dataclass

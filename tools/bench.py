@@ -1217,14 +1217,14 @@ def run_faults(args: argparse.Namespace) -> int:
         raise BenchError("--fault-steps must be >= 1")
     algorithm = resolve_algorithms(args.algorithms, ["proposed"])[0]
     require_distributed([algorithm], "--faults")
-    planner_config(args)
+    config = planner_config(args)
     deadline = planner_class(algorithm).step_deadline_s  # the swarm's default for this planner
     print(f"Faults in a real swarm: {algorithm}, 4 robots, {args.swarm_map}, {args.fault_steps} steps, "
           f"deadline {deadline:g} s; "
           "each run against the clean one")
     print(HEADER)
     run_fault_bench(specs, args.swarm_map, 4, args.fault_steps, algorithm, Path(args.out) / "faults",
-                    algorithm_argv(args))
+                    algorithm_argv(args), config)
     print(f"wrote {Path(args.out) / 'faults'}/faults.csv, faults.json and the recordings")
     return 0
 

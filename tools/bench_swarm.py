@@ -22,7 +22,7 @@ from swarm.planners import PlannerConfig
 from swarm.result import RunResult
 from swarm.scenario import build_scenario
 from swarm.sim import simulate
-from swarm.supervisor import Supervisor
+from swarm.supervisor import Supervisor, new_run_id, run_metadata
 
 log = logging.getLogger(__name__)
 
@@ -48,8 +48,11 @@ def in_process_step_ms(scenario, algorithm: str, config: PlannerConfig | None) -
     return float(np.median(np.diff(stamps))) * 1e3 if len(stamps) > 1 else float("nan")
 
 
-def swarm_run(scenario, algorithm: str, params: list[str], record: str | None) -> tuple[Supervisor, RunResult]:
-    sup = Supervisor(scenario, algorithm, params, join_timeout_s=120.0, record=record)
+def swarm_run(scenario, algorithm: str, params: list[str], record: str | None,
+              config: PlannerConfig | None = None) -> tuple[Supervisor, RunResult]:
+    run_id = new_run_id()
+    sup = Supervisor(scenario, algorithm, params, run_id=run_id, join_timeout_s=120.0, record=record,
+                     record_meta=run_metadata(run_id, scenario, algorithm, config or PlannerConfig()))
     return sup, sup.run()
 
 
@@ -69,7 +72,7 @@ def measure(robots: int, steps: int, algorithm: str, map_spec: str, params: list
     startup = (sup.ready_at - sup.started_at) if sup.ready_at else float("nan")
     recorded = None
     if record_dir is not None:
-        rec, _ = swarm_run(scenario, algorithm, params, str(record_dir / f"swarm-{robots}.mcap"))
+        rec, _ = swarm_run(scenario, algorithm, params, str(record_dir / f"swarm-{robots}.mcap"), config)
         recorded = median_step_ms(rec)
     return SwarmRow(robots, steps, startup, med, p95, in_process_step_ms(scenario, algorithm, config),
                     result.paths == ref.paths, recorded)

@@ -13,6 +13,8 @@ def test_fault_bench_runs_each_fault_against_a_clean_run(tmp_path, capsys):
     # deadline (tests/faults checks the exact equality with a generous deadline).
     assert rows[1]["died"] == "[1]" and rows[2]["died"] == "[]"
     assert (tmp_path / "faults" / "clean.mcap").exists()
+    assert all(r["verified"].startswith("all ") for r in rows), [r["verified"] for r in rows]
+    assert "recording verifies" in capsys.readouterr().out
 
 
 def test_fault_bench_bad_spec(capsys):

@@ -10,8 +10,8 @@
   move (it died or froze) is skipped, as the swarm went around it; the robot after it planned on
   a token rebuilt as it did (:func:`swarm.robot.token_around`). A robot that made no move the
   step before resynchronised: it plans on the state the world served (recorded, as every served
-  reply is) and, if its process was restarted (its liveliness token went away), with an empty
-  planner memory.
+  reply is) and, if its process was restarted (its messages' sequence numbers start again), with
+  an empty planner memory.
 """
 
 from __future__ import annotations
@@ -52,20 +52,18 @@ class Verification:
 @dataclass
 class StepInputs:
     event: P.StepMsg | None = None
-    event_ns: int = 0  # when the step event was recorded
     obs: dict[int, P.ObservationMsg] = field(default_factory=dict)
     tokens: dict[int, P.TokenMsg] = field(default_factory=dict)
     moves: dict[int, P.MoveMsg] = field(default_factory=dict)
+    move_seq: dict[int, int] = field(default_factory=dict)  # the sender's sequence number of each move
     state: P.StateMsg | None = None  # the state the world served to a robot that resynchronised
 
 
 def index_by_step(rec: Recording) -> dict[int, StepInputs]:
     steps: dict[int, StepInputs] = defaultdict(StepInputs)
-    for r, env in rec.envelopes():
+    for _, env in rec.envelopes():
         m = env.msg
         if isinstance(m, P.StepMsg):
-            if steps[m.step].event is None:
-                steps[m.step].event_ns = r.log_time
             steps[m.step].event = m
         elif isinstance(m, P.StateMsg):
             steps[m.step].state = m
@@ -75,6 +73,7 @@ def index_by_step(rec: Recording) -> dict[int, StepInputs]:
             steps[m.step].tokens[m.to] = m
         elif isinstance(m, P.MoveMsg):
             steps[m.step].moves[m.robot] = m
+            steps[m.step].move_seq[m.robot] = env.seq
     return dict(steps)
 
 
@@ -123,11 +122,6 @@ def verify(rec: Recording) -> Verification:
     lo, hi = -config.bin.D, config.bin.B
     out = Verification()
     steps = index_by_step(rec)
-    downs = defaultdict(list)  # robot -> when its liveliness token went away (its process ended)
-    for r, alive in rec.liveliness():
-        robot = P.robot_of_role(r.topic.rsplit("/", 1)[-1])
-        if robot is not None and not alive:
-            downs[robot].append(r.log_time)
     last_decided: dict[int, int] = {}  # robot -> the last step it made a move
     for k in sorted(steps):
         inputs = steps[k]
@@ -165,9 +159,8 @@ def verify(rec: Recording) -> Verification:
                     out.mismatches.append(f"step {k}: robot {r} resynchronised, but no state was recorded")
                     continue
                 beliefs[r], headings[r] = resynced(inputs.state, r, shape, config.bin)
-                since = steps[last_decided[r]].event_ns if r in last_decided else 0
-                if any(since < t <= inputs.event_ns for t in downs[r]):
-                    memory[r] = {}  # a new process: what the planner kept is gone
+                if r in last_decided and inputs.move_seq[r] <= steps[last_decided[r]].move_seq[r]:
+                    memory[r] = {}  # its messages count from 0 again: a new process, what the planner kept is gone
             last_decided[r] = k
             if move.around:
                 token = token_gone_around(k, order, idx, move, inputs, shape, lo, hi)

@@ -137,6 +137,19 @@ def test_robot_restart(swarm_runner):
     assert_verifies(mcap)  # the new process: the world's state and an empty planner memory
 
 
+@pytest.mark.parametrize("spec", ["stop:robot2@5:1.5s", "restart:robot0@10"])
+def test_binswarm_recordings_verify_across_a_freeze_and_a_restart(swarm_runner, spec):
+    """binswarm keeps its plan in the planner memory: a frozen robot still has it when it
+    resumes, a restarted one starts without it, and verify must tell the two apart (by the
+    sender's sequence numbers, not by liveliness: a 1.5 s freeze outlasts the 1 s lease too)."""
+    mcap = swarm_runner.tmp / "binswarm.mcap"
+    code, _, err, doc = swarm_runner.launch(*LONG, "--algorithm", "binswarm", "--deadline", "1", "--record", str(mcap),
+                                            "--fault", spec, timeout=90)
+    assert code == 0, err[-3000:]
+    assert "resynchronised" in err
+    assert_verifies(mcap)
+
+
 def test_world_restart(swarm_runner, clean):
     doc, err, mcap = run_fault(swarm_runner, "kill:world@12")
     check(doc, clean, "kill:world@12", mcap)

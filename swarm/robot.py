@@ -61,11 +61,6 @@ def token_around(step: int, order: list[int], held: P.TokenMsg | None, skipped: 
     return token
 
 
-def kept_moves(skipped: list[int], moves: dict[int, P.MoveMsg]) -> list[int]:
-    """The skipped robots whose moves :func:`token_around` keeps clear of."""
-    return [r for r in skipped if r in moves]
-
-
 def resynced(st: P.StateMsg, robot: int, shape: tuple[int, int], params: BinParams) -> tuple[Belief, int | None]:
     """(the belief, the heading) a robot resumes with from the world's state (`swarm replay
     --verify` rebuilds a resynchronised robot the same way)."""
@@ -238,7 +233,7 @@ class RobotProcess:
         held = self.mail.tokens.get((step, order[j])) if j > 0 else None
         moves = {r: m for (k, r), m in self.mail.moves.items() if k == step}
         token = token_around(step, order, held, order[j:me], moves, shape, lo, hi)
-        self.around = (order[j:me], kept_moves(order[j:me], moves))  # goes into this step's move
+        self.around = (order[j:me], [r for r in order[j:me] if r in moves])  # goes into this step's move
         self.skips += me - j
         log.warning("robot %d: step %d: went around %s in the decision chain", self.robot, step, order[j:me])
         return token

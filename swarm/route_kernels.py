@@ -246,13 +246,20 @@ def _scaled(lengths: np.ndarray, offsets: np.ndarray) -> tuple[np.ndarray, float
 
 
 @njit(cache=True)
+def _with_start(rt: np.ndarray, cnt: np.ndarray, r: int) -> np.ndarray:
+    """Route ``r`` as [its start node r] + its viewpoints: what the moves walk along."""
+    seq = np.empty(cnt[r] + 1, np.int64)
+    seq[0] = r
+    seq[1:] = rt[r, :cnt[r]]
+    return seq
+
+
+@njit(cache=True)
 def two_opt(M: np.ndarray, rt: np.ndarray, cnt: np.ndarray, i: int, work: np.ndarray, budget: int) -> bool:
     """2-opt on one open route (start fixed, end free), the best reversal per position; in place.
     ``work[0]``: candidate positions looked at so far."""
-    m = cnt[i] + 1
-    seq = np.empty(m, np.int64)
-    seq[0] = i
-    seq[1:] = rt[i, :cnt[i]]
+    seq = _with_start(rt, cnt, i)
+    m = seq.size
     improved = False
     k = 1
     while k < m - 1 and work[0] < budget:
@@ -309,9 +316,7 @@ def or_opt(M: np.ndarray, rt: np.ndarray, cnt: np.ndarray, lengths: np.ndarray, 
     i = 0
     U, W, R, E, begin = _positions(rt, cnt, M)
     while i < cnt[a] and work[0] < budget:
-        seqa = np.empty(cnt[a] + 1, np.int64)
-        seqa[0] = a
-        seqa[1:] = rt[a, :cnt[a]]
+        seqa = _with_start(rt, cnt, a)
         L, top = _scaled(lengths, offsets)
         P = U.size
         best, best_row, best_q = np.inf, -1, -1
@@ -374,10 +379,8 @@ def or_opt(M: np.ndarray, rt: np.ndarray, cnt: np.ndarray, lengths: np.ndarray, 
 def _parts(M: np.ndarray, rt: np.ndarray, cnt: np.ndarray, r: int):
     """Route ``r`` as [start] + viewpoints: the sequence, the length of each prefix seq[:k+1],
     the inner length of each suffix seq[k+1:], and each position's successor (-1 at the end)."""
-    m = cnt[r] + 1
-    seq = np.empty(m, np.int64)
-    seq[0] = r
-    seq[1:] = rt[r, :cnt[r]]
+    seq = _with_start(rt, cnt, r)
+    m = seq.size
     pref = np.zeros(m, np.int64)
     for k in range(1, m):
         pref[k] = pref[k - 1] + M[seq[k - 1], seq[k]]
@@ -709,7 +712,7 @@ def trim(dist: np.ndarray, row_of: np.ndarray, starts: np.ndarray, route_start: 
                 if best < 0 or (ratio, -save, v) < (best_ratio, -best_save, best_v):
                     best, best_ratio, best_save, best_v = p, ratio, save, v
             dropped.append(seq.pop(best + 1))
-            total = _route_len(seq, dist, row_of)
+            total -= best_save
     refill = sorted([(-gain[v], v) for v in dropped])  # the most gain first, then the lowest index
     lengths = [_route_len(seq, dist, row_of) for seq in seqs]
     for _, v in refill:

@@ -291,9 +291,16 @@ class Plan:
         self.geo = geo
         self.routes = [list(r) for r in routes]  # flat indices of viewpoints
         self.fields = fields
-        self.dist, self.sources = fields.dist, fields.sources
         self.help_others = help_others
         self.assign()
+
+    @property
+    def dist(self) -> np.ndarray:
+        return self.fields.dist
+
+    @property
+    def sources(self) -> np.ndarray:
+        return self.fields.sources
 
     def with_routes(self, routes: list[list[int]]) -> "Plan":
         """The same map and distance fields, other routes (e.g. trimmed to a budget)."""

@@ -4,7 +4,8 @@ On every step event it sends, on each target key, three bad messages (rotating t
 kinds): bytes that are not msgpack, msgpack that is not an envelope, wrong schema versions,
 foreign run ids, wrong kinds, wrong types, out-of-range cells, and well-formed messages that
 claim to be a robot but carry no valid signature; now and then an oversized payload; and
-garbage queries to the world's queryables. Every receiver must drop all of it: the run's paths must not change.
+garbage queries to the world's queryables. Every receiver must drop all of it: the run's paths
+must not change.
 """
 
 from __future__ import annotations

@@ -75,11 +75,13 @@ class Planner(ABC):
 
     def __init__(self, config: PlannerConfig | None = None) -> None:
         self.config = config or PlannerConfig()
+        self.prepare()  # now, not inside a (timed) decision
 
     @classmethod
     def prepare(cls) -> None:
-        """One-off work before a swarm starts (binswarm: compiling its kernels into the on-disk
-        cache), done once by the supervisor so that the robot processes do not each do it."""
+        """One-off work before deciding (binswarm and the oracle: compiling their kernels into the
+        on-disk cache). The supervisor runs it once before a swarm starts, so that each robot
+        process, constructing its planner, only loads what was compiled."""
 
     def begin_step(self, token: Token, ctx: DecisionContext) -> None:
         """Called by the first robot of a step's order, before it decides."""

@@ -36,10 +36,10 @@ What it adds
    map (unknown cells free) with the real order and legality rules, and the fresh one is kept
    only when it finishes sooner (in 23 % of the re-plans with cells left, 20 runs on 20x20).
    Adopting fresh plans unconditionally was tried during development and was clearly worse: the
-   robots change their minds too often and leave half-swept regions behind. A re-plan's work grows faster than the
-   map, so the default cadence follows its size: every ``ceil((cells / replan_cells) ** 1.5)``
-   steps, i.e. every step up to 40x20, every second on 40x30, every third on 40x40
-   (``replan_every`` fixes it instead). Re-planning every step with a fresh plan competing,
+   robots change their minds too often and leave half-swept regions behind. A re-plan's work
+   grows faster than the map, so the default cadence follows its size: every
+   ``ceil((cells / replan_cells) ** 1.5)`` steps, i.e. every step up to 40x20, every second on
+   40x30, every third on 40x40 (``replan_every`` fixes it instead). Re-planning every step with a fresh plan competing,
    rather than every fifth step with a fresh plan every 20th, took the median steps to 100 % on
    20x20 with 4 robots from 41 to 38 (100 trials). In the end game (at most
    ``endgame_viewpoints`` left) re-plans are cheap, and fresh plans also come from the wide
@@ -403,7 +403,6 @@ class BinswarmPlanner(Planner):
         super().__init__(config)
         self.params = BinswarmParams.from_options(self.config.options)
         self._frontier = FrontierPlanner(self.config)
-        self.prepare()  # compile the kernels or load them from the cache now, not inside a decision
 
     @classmethod
     def prepare(cls) -> None:

@@ -235,10 +235,13 @@ class OraclePlanner(Planner):
     def __init__(self, config=None) -> None:
         super().__init__(config)
         self.params = OracleParams.from_options(self.config.options)
-        route_kernels.warm_up()  # compile the kernels or load them from the cache now, not in a decision
         self.plan: Plan | None = None
         self.rehearsal: Rehearsal | None = None
         self.info: dict = {}
+
+    @classmethod
+    def prepare(cls) -> None:
+        route_kernels.warm_up()
 
     def bind_ground_truth(self, scenario) -> None:
         """Called once by the simulator before the run: plan the whole search on the true map."""

@@ -23,7 +23,10 @@ topic                     schema                  content
                                                   the robot's cell), ``plan/<i>`` (line strip of the
                                                   path it planned this step), ``trail/<i>`` (its
                                                   trajectory so far), ``targets`` (targets found so
-                                                  far); a robot that died is deleted
+                                                  far); for ``binswarm`` runs also ``route/<i>`` (line
+                                                  strip and markers: the viewpoints of its route in
+                                                  the swarm's latest plan that still sense something);
+                                                  a robot that died is deleted
 ``/events``               foxglove.Log            run start, liveliness joins/leaves, refused moves,
                                                   deaths, truncation, run done
 ========================  ======================  ==================================================
@@ -56,6 +59,7 @@ from mcap.writer import CompressionType, Writer
 
 from swarm import __version__
 from swarm import protocol as P
+from swarm.planners.binswarm import PLAN_KEY, RoutePlan
 from tools.recording import Recording, RecordingError, read_recording
 
 log = logging.getLogger(__name__)
@@ -310,6 +314,7 @@ ROBOT_Z = 0.4
 ROBOT_SIZE = 0.7
 TRAIL_Z = 0.05
 PLAN_Z = 0.15
+ROUTE_Z = 0.1
 MAP_Z = 0.01          # the map sits just above the heatmaps so its obstacles hide them
 COVERAGE_Z = 0.0
 BIN_Z = -0.01
@@ -429,10 +434,30 @@ def plan_entity(ts: int, robot: int, here: tuple[int, int], path: list[tuple[int
                    lines=lines)
 
 
+def route_entity(ts: int, robot: int, here: tuple[int, int], viewpoints: list[tuple[int, int]], height: int,
+                 made: int) -> dict:
+    """A binswarm robot's viewpoints still to visit, drawn thinner than the path it plans this step."""
+    lines, cubes = [], []
+    rgb = robot_color(robot)
+    if viewpoints:
+        lines = [_line([cell_xy(c, height) for c in [here, *viewpoints]], ROUTE_Z, rgb, 0.5, 0.06)]
+        cubes = [{"pose": _pose_at(*cell_xy(c, height), ROUTE_Z), "size": _vec(0.3, 0.3, 0.05),
+                  "color": _rgba(rgb, 0.8)} for c in viewpoints]
+    return _entity(ts, f"route/{robot}", {"robot": str(robot), "plan_step": str(made),
+                                          "viewpoints": json.dumps([list(c) for c in viewpoints])},
+                   lines=lines, cubes=cubes)
+
+
 def targets_entity(ts: int, found: list[tuple[int, int]], height: int) -> dict:
     cubes = [{"pose": _pose_at(*cell_xy(c, height), 0.1), "size": _vec(0.35, 0.35, 0.2),
               "color": _rgba((1.0, 0.84, 0.0))} for c in found]
     return _entity(ts, "targets", {"found": str(len(found))}, cubes=cubes)
+
+
+def still_sensing(cells: list[tuple[int, int]], searched: np.ndarray) -> list[tuple[int, int]]:
+    """The cells whose 3x3 window holds an unsearched cell: the viewpoints a binswarm robot has not
+    skipped yet (it passes over those that would sense nothing)."""
+    return [(r, c) for r, c in cells if not searched[max(r - 1, 0):r + 2, max(c - 1, 0):c + 2].all()]
 
 
 def deletion(ts: int, eid: str) -> dict:
@@ -450,6 +475,7 @@ class _Run:
     steps: list[tuple[int, P.StepMsg]]                       # (log_time, msg) for steps 0..K, contiguous
     moves: dict[tuple[int, int], P.MoveMsg]                  # (step, robot) -> move
     tokens: list[tuple[int, int, np.ndarray]]                # (step, to, vbin_q)
+    plans: dict[int, RoutePlan]                              # step made -> the binswarm plan tokens carried
     found: dict[int, set[tuple[int, int]]]                   # step -> targets observed at that step
     done: tuple[int, P.DoneMsg] | None
     alive_events: list[tuple[int, str, bool]]                # (log_time, role, alive)
@@ -502,6 +528,7 @@ def _load(src: str | Path) -> _Run:
     moves: dict[tuple[int, int], P.MoveMsg] = {}
     tokens: list[tuple[int, int, np.ndarray]] = []
     found: dict[int, set[tuple[int, int]]] = {}
+    plan_msgs: dict[int, dict] = {}
     done = None
     for r, env in rec.envelopes():
         m = env.msg
@@ -512,6 +539,8 @@ def _load(src: str | Path) -> _Run:
         elif isinstance(m, P.TokenMsg):
             if m.vbin_q is not None and len(m.vbin_q) == shape[0] * shape[1] * 8:
                 tokens.append((m.step, m.to, np.frombuffer(m.vbin_q, "<f8").reshape(shape)))
+            if PLAN_KEY in m.extra:
+                plan_msgs.setdefault(m.step, m.extra)
         elif isinstance(m, P.ObservationMsg):
             found.setdefault(m.step, set()).update(tuple(c) for c in m.targets)
         elif isinstance(m, P.DoneMsg) and done is None:
@@ -526,11 +555,18 @@ def _load(src: str | Path) -> _Run:
     n = len(steps[0][1].positions)
     if any(len(m.positions) != n for _, m in steps):
         raise RecordingError(f"{src}: the step messages disagree on the number of robots")
+    plans = {}
+    for step, extra in plan_msgs.items():
+        plan = RoutePlan.in_token(extra, n, shape)
+        if plan is None or plan.step != step:
+            log.warning("%s: the binswarm plan in a token of step %d is malformed: not drawn", src, step)
+        else:
+            plans[step] = plan
     alive_events = []
     for r, alive in rec.liveliness():
         alive_events.append((r.log_time, r.topic.rsplit("/", 1)[-1], alive))
     times = [r.log_time for r in rec.records]
-    return _Run(rec, obstacles, steps, moves, tokens, found, done, alive_events,
+    return _Run(rec, obstacles, steps, moves, tokens, plans, found, done, alive_events,
                 min(times + [steps[0][0]]), max(times + [steps[-1][0]]))
 
 
@@ -555,6 +591,7 @@ class ExportSummary:
     truncated: bool
     finished: bool                  # the run's done message was recorded
     messages: dict[str, int] = field(default_factory=dict)   # topic -> messages written
+    plans: int = 0                  # binswarm plans drawn (as route/<i> entities on /robots)
 
     @property
     def total(self) -> int:
@@ -565,8 +602,9 @@ class ExportSummary:
         core = ", ".join(f"{t} {self.messages.get(t, 0)}" for t in
                          (TOPIC_MAP, TOPIC_COVERAGE, TOPIC_BIN, TOPIC_ROBOTS, TOPIC_EVENTS))
         state = " (recording truncated)" if self.truncated else "" if self.finished else " (run not finished)"
+        plans = f", binswarm plans {self.plans}" if self.plans else ""
         return (f"{self.out}: {self.total} Foxglove messages from {self.steps} steps of run {self.run or '?'} "
-                f"({self.robots} robots): {core}, /robot*/vbin {vbin}{state}")
+                f"({self.robots} robots): {core}, /robot*/vbin {vbin}{plans}{state}")
 
 
 def _events(run: _Run) -> list[tuple[int, str, dict]]:
@@ -633,7 +671,7 @@ def _step_stream(run: _Run) -> Iterator[tuple[int, str, dict]]:
     from swarm.metrics import searched_after
     from swarm.sim import bin_snapshots_from_paths
 
-    h = run.height
+    h, w = run.obstacles.shape
     paths = run.paths()
     last = run.last_step
     first = searched_after(paths, run.obstacles.shape, last)
@@ -645,8 +683,12 @@ def _step_stream(run: _Run) -> Iterator[tuple[int, str, dict]]:
     yield run.first_time, TOPIC_MAP, map_grid(run.first_time, run.obstacles)
     found: set[tuple[int, int]] = set()
     was_alive: set[int] = set()
+    plan: RoutePlan | None = None
+    kinds = ("robot", "plan", "route") if run.plans else ("robot", "plan")  # the entities a robot has
     for k, (t, m) in enumerate(run.steps):
-        yield t, TOPIC_COVERAGE, coverage_grid(t, (first >= 0) & (first <= k))
+        searched = (first >= 0) & (first <= k)
+        yield t, TOPIC_COVERAGE, coverage_grid(t, searched)
+        plan = run.plans.get(k, plan)
         yield t, TOPIC_BIN, activity_grid(t, bins[k], BIN_Z)
         for to, q in tokens.get(k, []):
             yield t, topic_vbin(to), activity_grid(t, q, VBIN_Z)
@@ -654,13 +696,15 @@ def _step_stream(run: _Run) -> Iterator[tuple[int, str, dict]]:
         entities, deletions = [], []
         alive = {i for i, a in enumerate(m.alive) if a}
         for i in sorted(was_alive - alive):
-            deletions += [deletion(t, f"robot/{i}"), deletion(t, f"plan/{i}")]
+            deletions += [deletion(t, f"{kind}/{i}") for kind in kinds]
         for i in sorted(alive):
             here = m.positions[i]
             entities.append(robot_entity(t, i, here, h, k))
             entities.append(trail_entity(t, i, [tuple(c) for c in paths[i][:k + 1].tolist()], h))
             move = run.moves.get((k, i))
             entities.append(plan_entity(t, i, here, list(move.path) if move else [], h))
+            if plan is not None:
+                entities.append(route_entity(t, i, here, still_sensing(plan.route_cells(i, w), searched), h, plan.step))
         entities.append(targets_entity(t, sorted(found), h))
         was_alive = alive
         yield t, TOPIC_ROBOTS, {"deletions": deletions, "entities": entities}
@@ -702,7 +746,8 @@ def export_foxglove(src: str | Path, out: str | Path) -> ExportSummary:
         if tmp.exists():
             tmp.unlink()
     return ExportSummary(src, out, run.rec.run, len(run.steps[0][1].positions), len(run.steps),
-                         run.rec.truncated, run.done is not None, counts)
+                         run.rec.truncated, run.done is not None, counts,
+                         sum(1 for k in run.plans if k <= run.last_step))
 
 
 # ------------------------------------------------------------------------------ command line
@@ -711,8 +756,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     """The arguments of `swarm export` (swarm/cli.py calls this on its `export` sub-parser)."""
     parser.add_argument("file", metavar="FILE", help="a binswarm .mcap recording (truncated ones too)")
     parser.add_argument("--foxglove", required=True, metavar="OUT.mcap",
-                        help="write map, coverage, BIN/VBIN grids, robots and events with foxglove.* schemas "
-                             "(JSON) for the Foxglove app")
+                        help="write map, coverage, BIN/VBIN grids, robots (with their planned paths and, for "
+                             "binswarm, the routes of its plan) and events with foxglove.* schemas (JSON) for the "
+                             "Foxglove app")
 
 
 def run(args: argparse.Namespace) -> int:

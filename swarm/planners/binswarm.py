@@ -186,6 +186,19 @@ class RoutePlan:
             return None
         return cls(step, routes, eta, tight)
 
+    @classmethod
+    def in_token(cls, extra: dict[str, Any], robots: int, shape: tuple[int, int]) -> "RoutePlan | None":
+        """The plan a token's ``extra`` carries on a map of ``shape``, or None (none, or malformed)."""
+        sent = extra.get(PLAN_KEY)
+        return None if sent is None else cls.from_msg(sent, robots, (shape[0] + 2) * (shape[1] + 2))
+
+    def route_cells(self, robot: int, width: int) -> list[tuple[int, int]]:
+        """Robot ``robot``'s viewpoints as (row, col) cells of a map ``width`` wide: the routes hold
+        flat indices of the map padded by a wall ring (:class:`swarm.routing.Geometry`), which is
+        what the robots route on; readers of a recording want cells."""
+        stride = width + 2
+        return [(v // stride - 1, v % stride - 1) for v in self.routes[robot]]
+
 
 def _geometry(ctx: DecisionContext, present: list[int]) -> Geometry:
     """The belief as a routing map for the ``present`` robots: known obstacles blocked, unknown cells
@@ -423,13 +436,11 @@ class BinswarmPlanner(Planner):
             plan = make_plan(ctx, None if mem is None else mem["plan"], self.params, token.order)
             token.extra[PLAN_KEY] = plan.to_msg()
 
-    def _adopt(self, ctx: DecisionContext, token: Token, size: int) -> dict[str, Any]:
+    def _adopt(self, ctx: DecisionContext, token: Token) -> dict[str, Any]:
         mem = ctx.memory.get(MEMORY_KEY)
-        sent = token.extra.get(PLAN_KEY)
-        if sent is not None:
-            plan = RoutePlan.from_msg(sent, len(ctx.positions), size)
-            if plan is not None and (mem is None or plan.step != mem["plan"].step):
-                mem = {"plan": plan, "next": 0}
+        plan = RoutePlan.in_token(token.extra, len(ctx.positions), ctx.belief.searched.shape)
+        if plan is not None and (mem is None or plan.step != mem["plan"].step):
+            mem = {"plan": plan, "next": 0}
         if mem is None:  # no plan received and none kept (e.g. a restarted robot): plan alone
             mem = {"plan": make_plan(ctx, None, self.params, token.order), "next": 0}
         ctx.memory[MEMORY_KEY] = mem
@@ -442,7 +453,7 @@ class BinswarmPlanner(Planner):
             return self._frontier.decide(ctx, token, legal)
         b = ctx.belief
         grid = padded_grid(b.searched, b.obstacle, True)
-        mem = self._adopt(ctx, token, grid.passable.size)
+        mem = self._adopt(ctx, token)
         here = grid.flat(ctx.cell)
         reach = LazySearch(grid, here)
         target, mem["next"] = target_of(mem["plan"], ctx.robot, mem["next"], grid, reach, ctx.step,

@@ -15,6 +15,7 @@ from mcap.reader import make_reader
 
 from swarm import protocol as P
 from swarm.planners.base import config_from_dict
+from swarm.planners.binswarm import RoutePlan
 from swarm.sim import bin_snapshots_from_paths
 from tools import export as X
 from tools.recording import read_recording
@@ -323,7 +324,7 @@ def test_refusals_and_deaths_become_events_and_deletions():
             return {}
 
     second = 10 ** 9  # log times are nanoseconds
-    run = X._Run(Rec(), np.zeros((3, 3), bool), [(100 + k * second, m) for k, m in enumerate(steps)], {}, [], {},
+    run = X._Run(Rec(), np.zeros((3, 3), bool), [(100 + k * second, m) for k, m in enumerate(steps)], {}, [], {}, {},
                  None, [(50, "robot0", True), (50, "robot1", True), (101 + second, "robot1", False),
                         (100 + 2 * second - second // 10, "robot0", False)], 50, 102 + 2 * second)
     texts = {m["message"]: m["level"] for _, _, m in X._events(run)}
@@ -336,6 +337,98 @@ def test_refusals_and_deaths_become_events_and_deletions():
     assert [d["id"] for d in scenes[2]["deletions"]] == ["robot/1", "plan/1"]
     assert "robot/1" not in {e["id"] for e in scenes[2]["entities"]}
     assert [len(p) for p in run.paths()] == [3, 2]
+
+
+# ------------------------------------------------------------------------------ binswarm: the plan's routes
+
+@pytest.fixture(scope="module")
+def binswarm_exported(tmp_path_factory):
+    """A real recorded binswarm run (its tokens carry route plans, no VBIN) and its export."""
+    from tests.conftest import Swarm
+
+    tmp = tmp_path_factory.mktemp("binswarm")
+    s = Swarm(tmp)
+    try:
+        src = tmp / "run.mcap"
+        code, _, err, doc = s.launch("--algorithm", "binswarm", "--map", "random:20x20:seed=3", "--robots", "3",
+                                     "--steps", "25", "--seed", "5", "--record", str(src))
+        assert code == 0, err[-2000:]
+    finally:
+        assert not s.cleanup()
+    out = tmp / "foxglove.mcap"
+    return src, doc, out, X.export_foxglove(src, out)
+
+
+def test_binswarm_routes_are_the_plans_viewpoints_still_sensing(binswarm_exported):
+    src, doc, out, summary = binswarm_exported
+    channels, messages = read_export(out)
+    for topic, (_, _, _, schema) in channels.items():
+        for _, msg in messages[topic]:
+            assert not validate(msg, schema), topic
+    assert not any(t.endswith("/vbin") for t in channels)
+    h, w = doc["map"]["height"], doc["map"]["width"]
+    n = len(doc["robots"])
+    plans = {}  # step made -> routes as cells, read from the recorded tokens independently of the export
+    for _, e in read_recording(src).envelopes():
+        if isinstance(e.msg, P.TokenMsg) and "binswarm_plan" in e.msg.extra:
+            sent = e.msg.extra["binswarm_plan"]
+            plans[sent["step"]] = [[(v // (w + 2) - 1, v % (w + 2) - 1) for v in r] for r in sent["routes"]]
+    assert summary.plans == len(plans) >= doc["steps"] // 2  # 20x20 re-plans every step
+    assert f"binswarm plans {len(plans)}" in summary.line()
+    searched = np.zeros((h, w), bool)
+    drawn = 0
+    for k, (_, scene) in enumerate(messages["/robots"]):
+        for path in (r["path"] for r in doc["robots"]):
+            r, c = path[min(k, len(path) - 1)]
+            searched[max(r - 1, 0):r + 2, max(c - 1, 0):c + 2] = True
+        made = max(m for m in plans if m <= k)
+        ents = {e["id"]: e for e in scene["entities"]}
+        for i in range(n):
+            e = ents[f"route/{i}"]
+            meta = {kv["key"]: kv["value"] for kv in e["metadata"]}
+            want = [c for c in plans[made][i] if not searched[max(c[0] - 1, 0):c[0] + 2, max(c[1] - 1, 0):c[1] + 2].all()]
+            assert int(meta["plan_step"]) == made and json.loads(meta["viewpoints"]) == [list(c) for c in want]
+            assert [(b["pose"]["position"]["x"], b["pose"]["position"]["y"]) for b in e["cubes"]] == \
+                [X.cell_xy(c, h) for c in want]
+            if want:
+                here = doc["robots"][i]["path"][k]
+                (line,) = e["lines"]
+                assert [(q["x"], q["y"]) for q in line["points"]] == [X.cell_xy(c, h) for c in [here, *want]]
+                drawn += 1
+            else:
+                assert e["lines"] == []
+    assert drawn > doc["steps"]  # most steps draw routes with viewpoints left
+
+
+def test_a_dead_binswarm_robot_loses_its_route_too():
+    steps = [P.StepMsg(0, [(0, 0), (2, 2)], [True, True], 0.5),
+             P.StepMsg(1, [(0, 1), (2, 2)], [True, False], 0.6, final=True)]
+
+    class Rec:
+        run, meta, truncated, path = "x", {}, False, Path("x.mcap")
+
+        def params(self):
+            return {}
+
+    stride = 3 + 2
+    plan = RoutePlan(0, ((1 * stride + 3,), (3 * stride + 1,)), ((1,), (1,)))  # cells (0, 2) and (2, 0)
+    run = X._Run(Rec(), np.zeros((3, 3), bool), [(100 + k, m) for k, m in enumerate(steps)], {}, [], {0: plan}, {},
+                 None, [], 50, 200)
+    scenes = [m for _, topic, m in X._step_stream(run) if topic == "/robots"]
+    first = {e["id"]: e for e in scenes[0]["entities"]}
+    # at step 0 the robots at (0, 0) and (2, 2) have not sensed (0, 2): its viewpoint still senses something
+    assert json.loads({kv["key"]: kv["value"] for kv in first["route/0"]["metadata"]}["viewpoints"]) == [[0, 2]]
+    assert [d["id"] for d in scenes[1]["deletions"]] == ["robot/1", "plan/1", "route/1"]
+    assert "route/1" not in {e["id"] for e in scenes[1]["entities"]}
+
+
+def test_plans_read_from_tokens_and_their_cells():
+    plan = RoutePlan(0, ((7,),), ((1,),))
+    assert RoutePlan.in_token({"binswarm_plan": plan.to_msg()}, 1, (3, 3)) == plan
+    assert RoutePlan.in_token({}, 1, (3, 3)) is None
+    assert RoutePlan.in_token({"binswarm_plan": {"step": 0, "routes": [[99]], "eta": [[1]]}}, 1, (3, 3)) is None
+    assert RoutePlan.in_token({"binswarm_plan": "junk"}, 1, (3, 3)) is None
+    assert plan.route_cells(0, 3) == [(0, 1)]
 
 
 # ------------------------------------------------------------------------------ truncated, missing, CLI

@@ -441,9 +441,11 @@ def build_parser() -> Parser:
 
     from tools import bench
 
-    p = sub.add_parser("bench", help="reproduce the paper's Tables III and IV (and --timing)",
+    p = sub.add_parser("bench", help="reproduce the paper's Tables III and IV (and --timing, --swarm, --faults, "
+                                     "--sight)",
                        description="Reproduce Tables III and IV over seeded generated maps, every algorithm on the "
-                                   "same instances, with the paper's numbers beside ours; or --timing.")
+                                   "same instances, with the paper's numbers beside ours; or --timing, --swarm, "
+                                   "--faults, --sight.")
     bench.add_arguments(p)
     p.set_defaults(func=bench.run)
     return parser

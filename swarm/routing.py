@@ -56,7 +56,7 @@ class Geometry:
         self.starts = np.array([self.flat((int(r), int(c))) for r, c in starts], dtype=np.int64)
         reach = route_kernels.flood(free.ravel(), self.stride, self.starts).reshape(free.shape)
         self.passable = reach.ravel()  # free cells reachable from the starts (8-connected)
-        self.need = (_dilate(reach) & inside).ravel()  # cells a robot can sense: the ones to cover
+        self.need = (dilate(reach) & inside).ravel()  # cells a robot can sense: the ones to cover
         if searched is not None:
             self.need &= ~self.pad(searched)
         self.size = self.passable.size
@@ -81,7 +81,7 @@ class Geometry:
         searched[index + self.window] = True
 
 
-def _dilate(mask: np.ndarray) -> np.ndarray:
+def dilate(mask: np.ndarray) -> np.ndarray:
     """3x3 dilation of a 2-D mask (no wrap-around); extra trailing axes are carried along."""
     a = mask.copy()
     a[1:] |= mask[:-1]

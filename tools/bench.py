@@ -50,6 +50,10 @@ with :func:`swarm.sim.decide_step` and :func:`swarm.sim.share` so each part can 
 The loop reproduces ``simulate`` exactly (the tests check identical coverage), and the paper's
 6.7 ms per robot decision (MATLAB, 2.9 GHz) is printed beside ours. Benchmarks are not tests:
 nothing here asserts timings.
+
+The other modes live in their own modules: ``--swarm`` (tools/bench_swarm.py), ``--faults``
+(tools/bench_faults.py) and ``--sight`` (tools/bench_sight.py: binswarm knowing the true
+obstacles further than its robots sensed, against the oracle).
 """
 
 from __future__ import annotations
@@ -66,7 +70,7 @@ import time
 from dataclasses import dataclass
 from functools import lru_cache
 from pathlib import Path
-from typing import Any, Iterable, Sequence
+from typing import Any, Callable, Iterable, Iterator, Sequence
 
 import numpy as np
 
@@ -236,7 +240,8 @@ def run_trial(row: Row, algorithm: str, trial: int, config: PlannerConfig | None
 
 
 def run_trials(row: Row, algorithm: str, trial: int, config: PlannerConfig | None = None, extend: int = EXTEND,
-               twins: Sequence[Row] = ()) -> tuple[dict, Any, dict[str, tuple[dict, Any]]]:
+               twins: Sequence[Row] = (), make: Callable[[], Planner] | None = None
+               ) -> tuple[dict, Any, dict[str, tuple[dict, Any]]]:
     """One trial of ``algorithm`` on ``row``: (JSON-able record, RunMetrics, the same for each twin).
 
     The run goes on to ``extend`` times the paper's step limit, so that the steps to 95/99/100 %
@@ -261,6 +266,7 @@ def run_trials(row: Row, algorithm: str, trial: int, config: PlannerConfig | Non
     from world.maps import reachable_mask
 
     config = config or PlannerConfig()
+    make = make or (lambda: make_planner(algorithm, config))  # ``make``: a planner built another way (--sight)
     spec = row.map_spec(trial)
     grid = _grid(spec)
     limit = row.steps
@@ -270,15 +276,14 @@ def run_trials(row: Row, algorithm: str, trial: int, config: PlannerConfig | Non
 
     scenario = scenario_with(extend * limit)
     started, cpu_started = time.perf_counter(), time.process_time()
-    planner = TimedPlanner(make_planner(algorithm, config))
+    planner = TimedPlanner(make())
     if reads_budget(algorithm):
         at_limit = timed_run(scenario_with(limit), algorithm, config, planner)
         runs = [at_limit]
         if at_limit["coverage"][-1] >= 1.0:
             long = at_limit
         else:
-            long = timed_run(scenario, algorithm, config, TimedPlanner(make_planner(algorithm, config)),
-                             stop_covered_after=limit)
+            long = timed_run(scenario, algorithm, config, TimedPlanner(make()), stop_covered_after=limit)
             runs.append(long)
     else:
         at_limit = long = timed_run(scenario, algorithm, config, planner, stop_covered_after=limit)
@@ -802,6 +807,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                    help=f"robot counts (default {DEFAULT_TIMING_ROBOTS}; combos covering > half the map are skipped)")
     t.add_argument("--timing-steps", type=int, default=DEFAULT_TIMING_STEPS, metavar="K",
                    help=f"steps per timing run (default {DEFAULT_TIMING_STEPS})")
+    i = parser.add_argument_group("information (--sight)")
+    i.add_argument("--sight", default=None, metavar="LIST",
+                   help="instead of the tables: binswarm's steps to 100 %% when it also knows the true obstacles "
+                        "up to R cells beyond what its robots sensed, for each R of LIST (0, 1, 2, ... or 'all': "
+                        "the whole map), against the oracle; on the rows of --tables/--rows, --trials instances "
+                        "each (e.g. --sight 0,1,2,all --rows 4:40x40)")
     w = parser.add_argument_group("real swarm (--swarm)")
     w.add_argument("--swarm", action="store_true",
                    help="per-step latency of the real Zenoh swarm (sense, exchange, decision chain, move) beside "
@@ -865,6 +876,28 @@ def _progress(total: int, quiet: bool):
                 disable=quiet or not sys.stderr.isatty())
 
 
+def run_tasks(fn: Callable[..., Any], tasks: Sequence[tuple[Any, tuple]], jobs: int) -> Iterator[tuple[Any, Any]]:
+    """(key, ``fn(*args)``) for every (key, args) task, as they finish: in this process with one
+    job (same results, no spawn overhead, easy to profile), else in a spawn-context process pool
+    (``fn`` must pickle: a module-level function); an error cancels the tasks not yet started."""
+    if jobs == 1:
+        for key, fn_args in tasks:
+            yield key, fn(*fn_args)
+        return
+    import multiprocessing
+    from concurrent.futures import ProcessPoolExecutor, as_completed
+
+    with ProcessPoolExecutor(max_workers=min(jobs, len(tasks)), mp_context=multiprocessing.get_context("spawn")) as pool:
+        futures = {pool.submit(fn, *fn_args): key for key, fn_args in tasks}
+        try:
+            for fut in as_completed(futures):
+                yield futures[fut], fut.result()
+        except BaseException:
+            for fut in futures:
+                fut.cancel()
+            raise
+
+
 def run_tables(args: argparse.Namespace) -> int:
     started = time.perf_counter()
     from swarm.planners import ALGORITHMS
@@ -908,26 +941,11 @@ def run_tables(args: argparse.Namespace) -> int:
 
     bar = _progress(total_runs, args.quiet)
     try:
-        if jobs == 1:  # in-process: same results, no spawn overhead (and easy to profile)
-            for row, alg, trials, twins in tasks:
-                collect(run_batch(row, alg, trials, config, args.extend, twins))
-                bar.update(len(trials) * (1 + len(twins)))
-        else:
-            import multiprocessing
-            from concurrent.futures import ProcessPoolExecutor, as_completed
-
-            with ProcessPoolExecutor(max_workers=min(jobs, len(tasks)),
-                                     mp_context=multiprocessing.get_context("spawn")) as pool:
-                futures = {pool.submit(run_batch, row, alg, trials, config, args.extend, twins):
-                           len(trials) * (1 + len(twins)) for row, alg, trials, twins in tasks}
-                try:
-                    for fut in as_completed(futures):
-                        collect(fut.result())
-                        bar.update(futures[fut])
-                except BaseException:
-                    for fut in futures:
-                        fut.cancel()
-                    raise
+        work = [(len(trials) * (1 + len(twins)), (row, alg, trials, config, args.extend, twins))
+                for row, alg, trials, twins in tasks]
+        for runs, res in run_tasks(run_batch, work, jobs):
+            collect(res)
+            bar.update(runs)
     finally:
         bar.close()
 
@@ -1229,6 +1247,33 @@ def run_faults(args: argparse.Namespace) -> int:
     return 0
 
 
+def run_sight(args: argparse.Namespace) -> int:
+    from tools.bench_sight import ALL, SIGHT_ALGORITHM, parse_sight, run_sight_bench
+
+    try:
+        sights = parse_sight(args.sight)
+    except ValueError as e:
+        raise BenchError(str(e)) from None
+    if args.trials <= 0 or args.extend < 1:
+        raise BenchError(f"--trials must be >= 1 and --extend >= 1, got {args.trials} and {args.extend}")
+    jobs = (os.cpu_count() or 1) if args.jobs is None else args.jobs
+    if jobs <= 0:
+        raise BenchError(f"--jobs must be >= 1, got {jobs}")
+    tables = sorted(set(_int_list(args.tables, "--tables")))
+    rows_filter = [x for x in args.rows.replace(" ", "").split(",") if x] if args.rows else None
+    rows = [row for row, _ in twin_groups(select_rows(tables, rows_filter))]  # twins share their instances
+    check_loadable([SIGHT_ALGORITHM, "oracle"])
+    config = planner_config(args)
+    from swarm.cli import algorithm_argv
+
+    command = " ".join(["swarm", "bench", "--sight", ",".join("all" if s is ALL else str(s) for s in sights),
+                        "--tables", args.tables, *(["--rows", args.rows] if args.rows else []),
+                        "--trials", str(args.trials), "--extend", str(args.extend), "--jobs", str(jobs),
+                        *algorithm_argv(args), "--out", str(args.out)])
+    run_sight_bench(rows, sights, args.trials, config, args.extend, jobs, Path(args.out) / "sight", args.quiet, command)
+    return 0
+
+
 # --------------------------------------------------------------------------- entry points
 
 
@@ -1240,6 +1285,8 @@ def run(args: argparse.Namespace) -> int:
             return run_faults(args)
         if getattr(args, "swarm", False):
             return run_swarm(args)
+        if getattr(args, "sight", None):
+            return run_sight(args)
         return run_timing(args) if args.timing else run_tables(args)
     except BenchError as e:
         print(f"swarm bench: error: {e}", file=sys.stderr)

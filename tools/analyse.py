@@ -540,7 +540,7 @@ def _save(plt: Any, fig: Any, path: Path) -> Path:
 def write_plots(a: Analysis, out_dir: str | Path, at: list[int] | None = None) -> list[Path]:
     from swarm.planners.base import config_from_dict
     from swarm.sim import bin_snapshots_from_paths
-    from tools.plots import _pyplot, draw_activity, draw_trajectories
+    from tools.plots import pyplot, draw_activity, draw_trajectories
 
     at = default_at(a.steps) if at is None else at
     too_far = [k for k in at if k > a.steps]
@@ -552,7 +552,7 @@ def write_plots(a: Analysis, out_dir: str | Path, at: list[int] | None = None) -
         raise AnalyseError(f"{a.doc['file']}: the recorded parameters do not load: {e}") from None
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    plt = _pyplot()
+    plt = pyplot()
     written = []
     d = a.doc
     title = f"{d['algorithm']}, {len(a.paths)} robots, {d['map']['source']}"
@@ -604,11 +604,11 @@ def write_plots(a: Analysis, out_dir: str | Path, at: list[int] | None = None) -
 
 
 def write_compare_plots(a: Analysis, b: Analysis, out_dir: str | Path) -> list[Path]:
-    from tools.plots import _pyplot, draw_trajectories
+    from tools.plots import pyplot, draw_trajectories
 
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    plt = _pyplot()
+    plt = pyplot()
     fig, ax = plt.subplots(figsize=(7, 4.5))
     for tag, x, style in (("A", a, "-"), ("B", b, "--")):
         ax.plot(np.arange(x.steps + 1), 100 * np.asarray(x.doc["coverage"]), style,

@@ -658,11 +658,9 @@ def plot_fig7(path: Path, table: int, rows: Sequence[Row], summaries: Sequence[d
               trials: int) -> None:
     """Fig. 7-style mean coverage curves: one panel per algorithm, one curve per row (N or map size),
     the paper's final Cov_ave marked with a cross of the same colour where published."""
-    import matplotlib
+    from tools.plots import pyplot
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
+    plt = pyplot()
     algs = [a for a in algorithms if any(s["algorithm"] == a for s in summaries)]
     if not algs:
         return
@@ -1269,8 +1267,9 @@ def run_sight(args: argparse.Namespace) -> int:
     command = " ".join(["swarm", "bench", "--sight", ",".join("all" if s is ALL else str(s) for s in sights),
                         "--tables", args.tables, *(["--rows", args.rows] if args.rows else []),
                         "--trials", str(args.trials), "--extend", str(args.extend), "--jobs", str(jobs),
-                        *algorithm_argv(args), "--out", str(args.out)])
-    run_sight_bench(rows, sights, args.trials, config, args.extend, jobs, Path(args.out) / "sight", args.quiet, command)
+                        *algorithm_argv(args), "--out", str(args.out), *(["--no-plots"] if args.no_plots else [])])
+    run_sight_bench(rows, sights, args.trials, config, args.extend, jobs, Path(args.out) / "sight", args.quiet, command,
+                    plots=not args.no_plots)
     return 0
 
 

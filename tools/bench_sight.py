@@ -134,8 +134,37 @@ def format_text(rows: list, sights: list[int | None], table: dict, trials: int, 
     return "\n".join(lines)
 
 
+def plot_sight(path: Path, rows: list, sights: list[int | None], table: dict, trials: int) -> None:
+    """Median steps to 100 % against how far binswarm sees obstacles, one line per row, with the
+    oracle's median as a dashed line of the same colour: where the line crosses 1.15x the oracle is
+    what the issue's goal would need."""
+    from tools.plots import pyplot
+
+    plt = pyplot()
+    fig, ax = plt.subplots(figsize=(6.4, 4.2))
+    xs = list(range(len(sights)))
+    colours = plt.get_cmap("viridis")(np.linspace(0.0, 0.85, max(len(rows), 1)))
+    for colour, row in zip(colours, rows):
+        ys = [table[(row.row_id, s)]["median"] for s in sights]
+        ax.plot(xs, [np.nan if y is None else y for y in ys], marker="o", color=colour, lw=1.8, label=row.label)
+        oracle = table[(row.row_id, "oracle")]["median"]
+        if oracle is not None:
+            ax.axhline(oracle, color=colour, ls="--", lw=1.0)
+            ax.axhline(1.15 * oracle, color=colour, ls=":", lw=1.0)
+    ax.set_xticks(xs, [sight_label(s) for s in sights])
+    ax.set_xlabel("obstacles binswarm knows beyond its 3x3 windows")
+    ax.set_ylabel("median steps to 100 % of all cells")
+    ax.set_title(f"binswarm seeing further ({trials} trials per point); dashed: oracle, dotted: 1.15x oracle",
+                 fontsize=9)
+    ax.grid(alpha=0.3)
+    ax.legend(loc="best", fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
 def run_sight_bench(rows: list, sights: list[int | None], trials: int, config: PlannerConfig, extend: int,
-                    jobs: int, out: Path, quiet: bool, command: str) -> dict:
+                    jobs: int, out: Path, quiet: bool, command: str, plots: bool = True) -> dict:
     """Run every (row, sight) and the oracle over ``trials`` instances; print and write the table."""
     from tools.bench import _progress, run_tasks
 
@@ -173,5 +202,9 @@ def run_sight_bench(rows: list, sights: list[int | None], trials: int, config: P
            "wall_s": wall, "results": [{"row": rid, "sight": "all" if sight is ALL else sight} | s
                                        for (rid, sight), s in table.items()]}
     (out / "sight.json").write_text(json.dumps(doc, indent=1) + "\n")
-    print(f"wrote {out / 'sight.csv'}, {out / 'sight.json'}; {wall:.1f} s wall with {jobs} job{'s' if jobs != 1 else ''}")
+    written = [out / "sight.csv", out / "sight.json"]
+    if plots:
+        plot_sight(out / "sight.png", rows, sights, table, trials)
+        written.append(out / "sight.png")
+    print(f"wrote {', '.join(map(str, written))}; {wall:.1f} s wall with {jobs} job{'s' if jobs != 1 else ''}")
     return doc

@@ -12,7 +12,7 @@ from typing import Any
 import numpy as np
 
 
-def _pyplot() -> Any:
+def pyplot() -> Any:
     import matplotlib
 
     matplotlib.use("Agg")
@@ -26,7 +26,7 @@ def draw_trajectories(ax: Any, obstacles: np.ndarray, paths: list[np.ndarray], u
     """Map (obstacles dark), each robot's path up to step ``upto``, start o, end >."""
     h, w = obstacles.shape
     ax.imshow(obstacles, cmap="Greys", vmin=0, vmax=1.4, origin="upper", extent=(-0.5, w - 0.5, h - 0.5, -0.5))
-    colours = _pyplot().get_cmap("tab10")
+    colours = pyplot().get_cmap("tab10")
     if targets is not None and len(targets):
         ax.scatter(targets[:, 1], targets[:, 0], marker="x", s=12, c="0.45", linewidths=0.8, label="targets")
     for i, path in enumerate(paths):
@@ -51,7 +51,7 @@ def draw_activity(fig: Any, ax: Any, Q: np.ndarray, title: str, vmin: float = -0
 def plot_fig5(obstacles: np.ndarray, paths: list[np.ndarray], snapshots: dict[int, np.ndarray],
               out: str | Path, targets: np.ndarray | None = None, title: str = "") -> Path:
     """Fig. 5: activity and trajectories at an early step and at the end."""
-    plt = _pyplot()
+    plt = pyplot()
     final = len(paths[0]) - 1 if paths else 0
     early = min(10, final)
     fig, axes = plt.subplots(2, 2, figsize=(10, 9.5))

@@ -75,6 +75,7 @@ def test_cli_prints_and_writes_the_table(tmp_path, capsys):
                  "--out", str(tmp_path)]) == 0
     text = capsys.readouterr().out
     assert "x oracle" in text and "whole map" in text and "(the oracle)" in text
+    assert (tmp_path / "sight" / "sight.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     rows = list(csv.DictReader(open(tmp_path / "sight" / "sight.csv")))
     assert [r["knows"] for r in rows] == ["sensed only", "whole map", "oracle"]
     assert all(r["row"] == "4:20x20" and r["trials"] == "2" for r in rows)
@@ -83,6 +84,13 @@ def test_cli_prints_and_writes_the_table(tmp_path, capsys):
     oracle = [r for r in doc["results"] if r["sight"] == "oracle"][0]
     for r in doc["results"]:
         assert r["vs_oracle"] == r["median"] / oracle["median"]
+
+
+def test_no_plots_writes_no_figure(tmp_path, capsys):
+    assert main(["bench", "--sight", "0", "--rows", "4:20x20", "--trials", "1", "--jobs", "1", "--no-plots",
+                 "--out", str(tmp_path)]) == 0
+    assert (tmp_path / "sight" / "sight.csv").exists() and not (tmp_path / "sight" / "sight.png").exists()
+    assert "--no-plots" in json.loads((tmp_path / "sight" / "sight.json").read_text())["command"]
 
 
 def test_bad_sight_is_one_line_and_exit_2(capsys):

@@ -896,6 +896,23 @@ def run_tasks(fn: Callable[..., Any], tasks: Sequence[tuple[Any, tuple]], jobs: 
             raise
 
 
+def resolve_jobs(args: argparse.Namespace) -> int:
+    """``--jobs``, default: every CPU."""
+    jobs = (os.cpu_count() or 1) if args.jobs is None else args.jobs
+    if jobs <= 0:
+        raise BenchError(f"--jobs must be >= 1, got {jobs}")
+    return jobs
+
+
+def resolve_rows(args: argparse.Namespace) -> tuple[list[int], list[Row]]:
+    """(the tables, their rows) that ``--tables`` and ``--rows`` select."""
+    tables = sorted(set(_int_list(args.tables, "--tables")))
+    for t in tables:
+        table_rows(t)  # validates
+    rows_filter = [x for x in args.rows.replace(" ", "").split(",") if x] if args.rows else None
+    return tables, select_rows(tables, rows_filter)
+
+
 def run_tables(args: argparse.Namespace) -> int:
     started = time.perf_counter()
     from swarm.planners import ALGORITHMS
@@ -906,14 +923,8 @@ def run_tables(args: argparse.Namespace) -> int:
         raise BenchError(f"--chunk must be >= 1, got {args.chunk}")
     if args.extend < 1:
         raise BenchError(f"--extend must be >= 1, got {args.extend}")
-    jobs = (os.cpu_count() or 1) if args.jobs is None else args.jobs
-    if jobs <= 0:
-        raise BenchError(f"--jobs must be >= 1, got {jobs}")
-    tables = sorted(set(_int_list(args.tables, "--tables")))
-    for t in tables:
-        table_rows(t)  # validates
-    rows_filter = [x for x in args.rows.replace(" ", "").split(",") if x] if args.rows else None
-    rows = select_rows(tables, rows_filter)
+    jobs = resolve_jobs(args)
+    tables, rows = resolve_rows(args)
     algorithms = resolve_algorithms(args.algorithms, ALGORITHMS)
     config = planner_config(args)
     check_loadable(algorithms)
@@ -1254,12 +1265,8 @@ def run_sight(args: argparse.Namespace) -> int:
         raise BenchError(str(e)) from None
     if args.trials <= 0 or args.extend < 1:
         raise BenchError(f"--trials must be >= 1 and --extend >= 1, got {args.trials} and {args.extend}")
-    jobs = (os.cpu_count() or 1) if args.jobs is None else args.jobs
-    if jobs <= 0:
-        raise BenchError(f"--jobs must be >= 1, got {jobs}")
-    tables = sorted(set(_int_list(args.tables, "--tables")))
-    rows_filter = [x for x in args.rows.replace(" ", "").split(",") if x] if args.rows else None
-    rows = [row for row, _ in twin_groups(select_rows(tables, rows_filter))]  # twins share their instances
+    jobs = resolve_jobs(args)
+    rows = [row for row, _ in twin_groups(resolve_rows(args)[1])]  # twins share their instances
     check_loadable([SIGHT_ALGORITHM, "oracle"])
     config = planner_config(args)
     from swarm.cli import algorithm_argv

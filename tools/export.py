@@ -514,6 +514,20 @@ class _Run:
         return out
 
 
+def plans_of(extras: dict[int, list[dict]], robots: int, shape: tuple[int, int], src: str) -> dict[int, RoutePlan]:
+    """Step -> the binswarm plan its tokens handed on (``extras``: each step's token extras that
+    carry one). Every token of a step carries the same plan; a step where none reads as a plan of
+    that step is logged and left out."""
+    plans = {}
+    for step, found in extras.items():
+        good = [p for p in (RoutePlan.in_token(e, robots, shape) for e in found) if p is not None and p.step == step]
+        if good:
+            plans[step] = good[0]
+        else:
+            log.warning("%s: the binswarm plan in the tokens of step %d is malformed: not drawn", src, step)
+    return plans
+
+
 def _load(src: str | Path) -> _Run:
     rec = read_recording(src)
     try:
@@ -528,7 +542,7 @@ def _load(src: str | Path) -> _Run:
     moves: dict[tuple[int, int], P.MoveMsg] = {}
     tokens: list[tuple[int, int, np.ndarray]] = []
     found: dict[int, set[tuple[int, int]]] = {}
-    plan_msgs: dict[int, dict] = {}
+    plan_msgs: dict[int, list[dict]] = {}  # step -> the extras of its tokens that carry a plan
     done = None
     for r, env in rec.envelopes():
         m = env.msg
@@ -540,7 +554,7 @@ def _load(src: str | Path) -> _Run:
             if m.vbin_q is not None and len(m.vbin_q) == shape[0] * shape[1] * 8:
                 tokens.append((m.step, m.to, np.frombuffer(m.vbin_q, "<f8").reshape(shape)))
             if PLAN_KEY in m.extra:
-                plan_msgs.setdefault(m.step, m.extra)
+                plan_msgs.setdefault(m.step, []).append(m.extra)
         elif isinstance(m, P.ObservationMsg):
             found.setdefault(m.step, set()).update(tuple(c) for c in m.targets)
         elif isinstance(m, P.DoneMsg) and done is None:
@@ -555,13 +569,7 @@ def _load(src: str | Path) -> _Run:
     n = len(steps[0][1].positions)
     if any(len(m.positions) != n for _, m in steps):
         raise RecordingError(f"{src}: the step messages disagree on the number of robots")
-    plans = {}
-    for step, extra in plan_msgs.items():
-        plan = RoutePlan.in_token(extra, n, shape)
-        if plan is None or plan.step != step:
-            log.warning("%s: the binswarm plan in a token of step %d is malformed: not drawn", src, step)
-        else:
-            plans[step] = plan
+    plans = plans_of(plan_msgs, n, shape, str(src))
     alive_events = []
     for r, alive in rec.liveliness():
         alive_events.append((r.log_time, r.topic.rsplit("/", 1)[-1], alive))

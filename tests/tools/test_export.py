@@ -422,6 +422,17 @@ def test_a_dead_binswarm_robot_loses_its_route_too():
     assert "route/1" not in {e["id"] for e in scenes[1]["entities"]}
 
 
+def test_a_malformed_plan_is_logged_and_not_drawn(caplog):
+    good = RoutePlan(3, ((7,),), ((4,),)).to_msg()
+    extras = {3: [{"binswarm_plan": {"step": 3, "routes": [[99]], "eta": [[4]]}}, {"binswarm_plan": good}],
+              4: [{"binswarm_plan": good}],  # a plan of step 3 in a token of step 4
+              5: [{"binswarm_plan": "junk"}]}
+    with caplog.at_level("WARNING"):
+        plans = X.plans_of(extras, 1, (3, 3), "x.mcap")
+    assert plans == {3: RoutePlan(3, ((7,),), ((4,),))}
+    assert sorted(int(r.getMessage().split("step ")[1].split()[0]) for r in caplog.records) == [4, 5]
+
+
 def test_plans_read_from_tokens_and_their_cells():
     plan = RoutePlan(0, ((7,),), ((1,),))
     assert RoutePlan.in_token({"binswarm_plan": plan.to_msg()}, 1, (3, 3)) == plan

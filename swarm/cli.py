@@ -195,7 +195,7 @@ def cmd_launch(args: argparse.Namespace) -> int:
                                   run_metadata, write_result)
 
     scenario = scenario_from(args)
-    planner_config(args)  # validate parameters before anything starts
+    config = planner_config(args)  # validate parameters before anything starts
     if not planner_class(args.algorithm).distributed:
         raise UsageError(f"--algorithm {args.algorithm} reads the ground truth: it runs in `swarm sim` only")
     if args.listen:
@@ -215,7 +215,7 @@ def cmd_launch(args: argparse.Namespace) -> int:
     sup = Supervisor(scenario, args.algorithm, algorithm_argv(args), args.listen, args.external_robots, run_id,
                      deadline_s=args.deadline, join_timeout_s=args.join_timeout,
                      progress=sys.stderr.isatty() and not args.quiet, record=record,
-                     record_meta=run_metadata(run_id, scenario, args.algorithm, planner_config(args)), faults=faults)
+                     record_meta=run_metadata(run_id, scenario, args.algorithm, config), faults=faults)
     install_signal_handlers()
     try:
         result = sup.run()

@@ -143,7 +143,6 @@ class RobotProcess:
         self.config: P.RunConfig | None = None
         self.last_move: P.MoveMsg | None = None
         self.skips = 0  # predecessors skipped
-        self.around: tuple[list[int], list[int]] = ([], [])  # this step's decision: robots gone around, moves kept
 
     # -- waiting ---------------------------------------------------------------------------
     def pump(self, ready, what: str, timeout: float | None = None, fail: bool = True):
@@ -197,8 +196,10 @@ class RobotProcess:
                 got[i] = obs
         return got
 
-    def token_for(self, step: int, order: list[int], shape, lo: float, hi: float, wait_s: float) -> Token:
-        """The token this robot plans on: normally its predecessor's.
+    def token_for(self, step: int, order: list[int], shape, lo: float, hi: float,
+                  wait_s: float) -> tuple[Token, list[int], list[int]]:
+        """(the token this robot plans on, the robots the chain went around for it, those of them
+        whose moves it kept clear of): normally its predecessor's token, around nobody.
 
         Every robot hears every token, so it knows where the chain is: the *holder* is the
         latest robot before it that has received its input. A holder that is gone, or has sat on
@@ -208,14 +209,13 @@ class RobotProcess:
         recorded in the token so that nobody collides with them.
         """
         me = order.index(self.robot)
-        self.around = ([], [])
         if me == 0:
-            return Token(step, order)
+            return Token(step, order), [], []
         t0 = time.monotonic()
         while True:
             msg = self.mail.tokens.get((step, self.robot))
             if msg is not None:
-                return token_from_msg(msg, shape, lo, hi)
+                return token_from_msg(msg, shape, lo, hi), [], []
             j = max([i for i in range(1, me) if (step, order[i]) in self.mail.tokens] + [0])
             since = self.mail.token_times.get((step, order[j]), t0) if j > 0 else t0
             waited = time.monotonic() - max(since, t0)
@@ -228,15 +228,17 @@ class RobotProcess:
             except queue.Empty:
                 pass
 
-    def take_over(self, step: int, order: list[int], j: int, me: int, shape, lo: float, hi: float) -> Token:
-        """Plan on the input of ``order[j]`` as if ``order[j:me]`` had not been there."""
+    def take_over(self, step: int, order: list[int], j: int, me: int, shape, lo: float,
+                  hi: float) -> tuple[Token, list[int], list[int]]:
+        """Plan on the input of ``order[j]`` as if ``order[j:me]`` had not been there (what
+        :meth:`token_for` returns; the move names both lists, so replay can rebuild the token)."""
         held = self.mail.tokens.get((step, order[j])) if j > 0 else None
         moves = {r: m for (k, r), m in self.mail.moves.items() if k == step}
-        token = token_around(step, order, held, order[j:me], moves, shape, lo, hi)
-        self.around = (order[j:me], [r for r in order[j:me] if r in moves])  # goes into this step's move
+        around = order[j:me]
         self.skips += me - j
-        log.warning("robot %d: step %d: went around %s in the decision chain", self.robot, step, order[j:me])
-        return token
+        log.warning("robot %d: step %d: went around %s in the decision chain", self.robot, step, around)
+        kept = [r for r in around if r in moves]
+        return token_around(step, order, held, around, moves, shape, lo, hi), around, kept
 
     def resync(self, step: int, shape, config) -> tuple[Belief, int | None] | None:
         """The shared map and BIN after ``step``'s sensing, from the world (None: it is past that step)."""
@@ -331,7 +333,7 @@ class RobotProcess:
             prev_cell = here
             t_merged = time.perf_counter()
             order = decision_order(positions, cfg.seed, k, alive)
-            token = self.token_for(k, order, shape, lo, hi, wait_s)
+            token, around, kept = self.token_for(k, order, shape, lo, hi, wait_s)
             t0 = time.perf_counter()
             ctx = DecisionContext(self.robot, k, cfg.seed, positions, belief, heading, memory, cfg.steps)
             decision = take_turn(planner, ctx, token)
@@ -339,7 +341,7 @@ class RobotProcess:
             timing = {"sense": t_sensed - t_start, "exchange": t_merged - t_sensed, "token": t0 - t_merged,
                       "decide": t_done - t0}
             self.last_move = P.MoveMsg(self.robot, k, decision.next_cell(here), list(decision.path),
-                                       {key: v * 1e3 for key, v in timing.items()}, *self.around)
+                                       {key: v * 1e3 for key, v in timing.items()}, around, kept)
             self.bus.publish(P.key_move(run, self.robot), self.last_move)
             me = order.index(self.robot)
             if me + 1 < len(order):

@@ -39,9 +39,9 @@ What it adds
    robots change their minds too often and leave half-swept regions behind. A re-plan's work
    grows faster than the map, so the default cadence follows its size: every
    ``ceil((cells / replan_cells) ** 1.5)`` steps, i.e. every step up to 40x20, every second on
-   40x30, every third on 40x40 (``replan_every`` fixes it instead). Re-planning every step with a fresh plan competing,
-   rather than every fifth step with a fresh plan every 20th, took the median steps to 100 % on
-   20x20 with 4 robots from 41 to 38 (100 trials). In the end game (at most
+   40x30, every third on 40x40 (``replan_every`` fixes it instead). Re-planning every step
+   with a fresh plan competing, rather than every fifth step with a fresh plan every 20th, took
+   the median steps to 100 % on 20x20 with 4 robots from 41 to 38 (100 trials). In the end game (at most
    ``endgame_viewpoints`` left) re-plans are cheap, and fresh plans also come from the wide
    viewpoint sets (``wide_viewpoints``: greedy and lanes), which thinned the tail of coverage
    at the step limit (std over 200 unseen 20x20 instances: 0.35 -> 0.19 points).

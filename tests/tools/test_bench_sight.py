@@ -6,6 +6,7 @@ import csv
 import json
 
 import numpy as np
+import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
@@ -49,12 +50,8 @@ def test_sight_adds_only_true_obstacles_within_reach_and_grows_with_it(pair, r):
 def test_parse_sight_and_labels():
     assert parse_sight("0,1, 2,all,1") == [0, 1, 2, ALL]
     for bad in ("x", "-1", "1.5", ","):
-        try:
+        with pytest.raises(ValueError, match="--sight"):
             parse_sight(bad)
-        except ValueError as e:
-            assert "--sight" in str(e)
-        else:
-            raise AssertionError(bad)
     assert [sight_label(s) for s in (0, 1, 3, ALL)] == ["sensed only", "+1 cell", "+3 cells", "whole map"]
 
 

@@ -53,3 +53,15 @@ def last_heading(path: np.ndarray | list) -> int | None:
         if d is not None:
             return d
     return None
+
+
+def dilate(mask: np.ndarray) -> np.ndarray:
+    """Cells whose 3x3 window (clipped at the border) touches ``mask``: what a robot on any cell of
+    ``mask`` senses. Separable and without wrap-around; extra trailing axes are carried along."""
+    rows = mask.copy()
+    rows[1:] |= mask[:-1]
+    rows[:-1] |= mask[1:]
+    out = rows.copy()
+    out[:, 1:] |= rows[:, :-1]
+    out[:, :-1] |= rows[:, 1:]
+    return out

@@ -31,7 +31,7 @@ import numpy as np
 
 from swarm import route_kernels
 from swarm.cooperation import first_in_order
-from swarm.geometry import DIRECTIONS, WINDOW
+from swarm.geometry import DIRECTIONS, WINDOW, dilate
 
 INF = 30000  # distance to an unreachable cell (fits int16)
 
@@ -79,17 +79,6 @@ class Geometry:
 
     def sense(self, searched: np.ndarray, index: int) -> None:
         searched[index + self.window] = True
-
-
-def dilate(mask: np.ndarray) -> np.ndarray:
-    """3x3 dilation of a 2-D mask (no wrap-around); extra trailing axes are carried along."""
-    a = mask.copy()
-    a[1:] |= mask[:-1]
-    a[:-1] |= mask[1:]
-    b = a.copy()
-    b[:, 1:] |= a[:, :-1]
-    b[:, :-1] |= a[:, 1:]
-    return b
 
 
 def distance_fields(geo: Geometry, sources: np.ndarray) -> np.ndarray:

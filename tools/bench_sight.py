@@ -24,8 +24,8 @@ from typing import Sequence
 import numpy as np
 
 from swarm.belief import Belief
+from swarm.geometry import dilate
 from swarm.planners.base import Decision, DecisionContext, Planner, PlannerConfig
-from swarm.routing import dilate
 
 FORMAT = "binswarm.bench.sight/1"
 ALL = None  # sight: the whole map

@@ -24,6 +24,8 @@ from pathlib import Path
 
 import numpy as np
 
+from swarm.geometry import dilate
+
 log = logging.getLogger(__name__)
 
 PASSABLE_CHARS = frozenset(".GS")
@@ -301,17 +303,6 @@ def load_map(spec: str | os.PathLike[str]) -> GridMap:
 # --------------------------------------------------------------------------- masks
 
 
-def _dilate3x3(mask: np.ndarray) -> np.ndarray:
-    """Cells whose 3x3 window (clipped at the border) touches ``mask``; separable, no wrap."""
-    rows = mask.copy()
-    rows[:, 1:] |= mask[:, :-1]
-    rows[:, :-1] |= mask[:, 1:]
-    out = rows.copy()
-    out[1:, :] |= rows[:-1, :]
-    out[:-1, :] |= rows[1:, :]
-    return out
-
-
 def _flood(free: np.ndarray, seeds: np.ndarray, targets: np.ndarray | None = None) -> np.ndarray:
     """8-connected flood fill of ``free`` from ``seeds``; stops early once ``targets`` are in.
 
@@ -321,7 +312,7 @@ def _flood(free: np.ndarray, seeds: np.ndarray, targets: np.ndarray | None = Non
     reached = seeds & free
     count = int(np.count_nonzero(reached))
     while True:
-        grown = _dilate3x3(reached)
+        grown = dilate(reached)
         grown &= free
         grown_count = int(np.count_nonzero(grown))
         if grown_count == count:
@@ -362,7 +353,7 @@ def coverable_mask(grid: GridMap) -> np.ndarray:
 
     (Reachability from the starts is a separate question: combine with :func:`reachable_mask`.)
     """
-    return _dilate3x3(~grid.obstacles)
+    return dilate(~grid.obstacles)
 
 
 # --------------------------------------------------------------------------- placement
@@ -504,7 +495,7 @@ class _ObstacleBuilder:
         """Only cells within 1 of the new obstacles can lose their last free neighbour."""
         outer = self._window(top, left, new, 2)
         inner = self._window(top, left, new, 1)
-        covered = _dilate3x3(~self.obstacles[outer])
+        covered = dilate(~self.obstacles[outer])
         rows = slice(inner[0].start - outer[0].start, inner[0].stop - outer[0].start)
         cols = slice(inner[1].start - outer[1].start, inner[1].stop - outer[1].start)
         return bool(covered[rows, cols].all())
@@ -521,7 +512,7 @@ class _ObstacleBuilder:
         placed = np.zeros_like(free)
         row0, col0 = top - window[0].start, left - window[1].start
         placed[row0 : row0 + new.shape[0], col0 : col0 + new.shape[1]] = new
-        border = _dilate3x3(placed) & free
+        border = dilate(placed) & free
         if not border.any():
             return False  # the shape would swallow the last free cells
         seed = np.zeros_like(free)

@@ -157,6 +157,8 @@ class WorldProcess:
                            P.pack_float_grid(self.belief.Q), self.headings())
         with self._lock:
             self.observations, self.state_msg = obs, state
+            # a reply is served for the step it was read at, at most a step late: older marks go
+            self._served = {w for w in self._served if w[0] >= self.step - 1}
 
     def headings(self) -> list[int]:
         out = []

@@ -298,6 +298,20 @@ class Plan:
     def leg(self, a: int, b: int) -> int:
         return int(self.dist[self.fields.row_of[a], b])
 
+    @cached_property
+    def arrivals(self) -> list[list[int]]:
+        """Moves from each robot's start to each viewpoint of its route, along the route: a plan
+        is measured by them (its longest route) and the token carries them as arrival steps."""
+        out = []
+        for start, r in zip(self.geo.starts.tolist(), self.routes):
+            t, prev, e = 0, start, []
+            for v in r:
+                t += self.leg(prev, v)
+                prev = v
+                e.append(t)
+            out.append(e)
+        return out
+
     def assign(self) -> None:
         """Each cell to cover goes to the viewpoint whose window covers it earliest in route time
         (compiled: :func:`swarm.route_kernels.assign`)."""

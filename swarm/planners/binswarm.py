@@ -319,29 +319,17 @@ def make_plan(ctx: DecisionContext, previous: RoutePlan | None, params: Binswarm
 
 def _longest(plan: Plan) -> int:
     """The longest planned route, in moves."""
-    return max((e[-1] for e in _etas(plan, 0) if e), default=0)
+    return max((e[-1] for e in plan.arrivals if e), default=0)
 
 
 def _route_plan(plan: Plan, step: int, tight: bool, present: list[int], robots: int) -> RoutePlan:
-    """The plan over all ``robots``: the routes of the ``present`` ones, nothing for the others."""
+    """The plan over all ``robots``: the routes of the ``present`` ones, nothing for the others;
+    each viewpoint with its planned arrival step."""
     routes: list[tuple[int, ...]] = [()] * robots
     etas: list[tuple[int, ...]] = [()] * robots
-    for k, (r, e) in zip(present, zip(plan.routes, _etas(plan, step))):
-        routes[k], etas[k] = tuple(r), tuple(e)
+    for k, r, e in zip(present, plan.routes, plan.arrivals):
+        routes[k], etas[k] = tuple(r), tuple(step + t for t in e)
     return RoutePlan(step, tuple(routes), tuple(etas), tight)
-
-
-def _etas(plan: Plan, step: int) -> list[list[int]]:
-    """Planned arrival step at every viewpoint of every route."""
-    out = []
-    for i, r in enumerate(plan.routes):
-        t, prev, e = step, int(plan.geo.starts[i]), []
-        for v in r:
-            t += plan.leg(prev, v)
-            prev = v
-            e.append(t)
-        out.append(e)
-    return out
 
 
 # --------------------------------------------------------------------------- moving (pure)

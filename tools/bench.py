@@ -1257,7 +1257,7 @@ def run_faults(args: argparse.Namespace) -> int:
 
 
 def run_sight(args: argparse.Namespace) -> int:
-    from tools.bench_sight import ALL, SIGHT_ALGORITHM, parse_sight, run_sight_bench
+    from tools.bench_sight import ALL, ORACLE, SIGHT_ALGORITHM, parse_sight, run_sight_bench
 
     try:
         sights = parse_sight(args.sight)
@@ -1267,7 +1267,7 @@ def run_sight(args: argparse.Namespace) -> int:
         raise BenchError(f"--trials must be >= 1 and --extend >= 1, got {args.trials} and {args.extend}")
     jobs = resolve_jobs(args)
     rows = [row for row, _ in twin_groups(resolve_rows(args)[1])]  # twins share their instances
-    check_loadable([SIGHT_ALGORITHM, "oracle"])
+    check_loadable([SIGHT_ALGORITHM, ORACLE])
     config = planner_config(args)
     from swarm.cli import algorithm_argv
 

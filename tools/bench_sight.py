@@ -30,6 +30,7 @@ from swarm.planners.base import Decision, DecisionContext, Planner, PlannerConfi
 FORMAT = "binswarm.bench.sight/1"
 ALL = None  # sight: the whole map
 SIGHT_ALGORITHM = "binswarm"
+ORACLE = "oracle"  # in place of a sight: the oracle's runs on the same instances (the yardstick)
 
 
 def parse_sight(text: str) -> list[int | None]:
@@ -94,14 +95,14 @@ class SightPlanner(Planner):
 
 def run_sight_batch(row, sight: int | None | str, trials: Sequence[int], config: PlannerConfig, extend: int) -> dict:
     """Steps to 100 % of all cells of each trial: binswarm with ``sight``, or the oracle for
-    ``sight == "oracle"`` (worker; module level so that it pickles)."""
+    ``sight == ORACLE`` (worker; module level so that it pickles)."""
     from swarm.planners import make_planner
     from tools.bench import run_trials
 
     out = []
     for trial in trials:
-        if sight == "oracle":
-            record, _, _ = run_trials(row, "oracle", trial, config, extend)
+        if sight == ORACLE:
+            record, _, _ = run_trials(row, ORACLE, trial, config, extend)
         else:
             record, _, _ = run_trials(row, SIGHT_ALGORITHM, trial, config, extend,
                                       make=lambda: SightPlanner(make_planner(SIGHT_ALGORITHM, config), sight))
@@ -126,9 +127,9 @@ def format_text(rows: list, sights: list[int | None], table: dict, trials: int, 
              f"runs that got there)",
              f"{'row':<8} {'binswarm knows':<14} {'median':>7} {'mean':>7} {'reached':>8} {'x oracle':>9}"]
     for row in rows:
-        for sight in [*sights, "oracle"]:
+        for sight in [*sights, ORACLE]:
             s = table[(row.row_id, sight)]
-            label = "(the oracle)" if sight == "oracle" else sight_label(sight)
+            label = "(the oracle)" if sight == ORACLE else sight_label(sight)
             lines.append(f"{row.label:<8} {label:<14} {_fmt(s['median']):>7} {_fmt(s['mean']):>7} "
                          f"{s['reached']:>4}/{s['trials']:<3} {_fmt(s['vs_oracle'], 2):>9}")
     return "\n".join(lines)
@@ -147,7 +148,7 @@ def plot_sight(path: Path, rows: list, sights: list[int | None], table: dict, tr
     for colour, row in zip(colours, rows):
         ys = [table[(row.row_id, s)]["median"] for s in sights]
         ax.plot(xs, [np.nan if y is None else y for y in ys], marker="o", color=colour, lw=1.8, label=row.label)
-        oracle = table[(row.row_id, "oracle")]["median"]
+        oracle = table[(row.row_id, ORACLE)]["median"]
         if oracle is not None:
             ax.axhline(oracle, color=colour, ls="--", lw=1.0)
             ax.axhline(1.15 * oracle, color=colour, ls=":", lw=1.0)
@@ -171,7 +172,7 @@ def run_sight_bench(rows: list, sights: list[int | None], trials: int, config: P
     started = time.perf_counter()
     chunk = 5
     tasks = [(row, sight, list(range(lo, min(lo + chunk, trials))))
-             for row in rows for sight in [*sights, "oracle"] for lo in range(0, trials, chunk)]
+             for row in rows for sight in [*sights, ORACLE] for lo in range(0, trials, chunk)]
     tasks.sort(key=lambda t: -t[0].cost())
     steps: dict[tuple[str, object], dict[int, int | None]] = {}
     bar = _progress(len(rows) * (len(sights) + 1) * trials, quiet)
@@ -184,8 +185,8 @@ def run_sight_bench(rows: list, sights: list[int | None], trials: int, config: P
         bar.close()
     table = {}
     for row in rows:
-        per = {sight: [steps[(row.row_id, sight)][t] for t in range(trials)] for sight in [*sights, "oracle"]}
-        oracle = summarise(per["oracle"], None)["median"]
+        per = {sight: [steps[(row.row_id, sight)][t] for t in range(trials)] for sight in [*sights, ORACLE]}
+        oracle = summarise(per[ORACLE], None)["median"]
         for sight, values in per.items():
             table[(row.row_id, sight)] = summarise(values, oracle) | {"per_trial": values}
     print(format_text(rows, sights, table, trials, extend))
@@ -195,7 +196,7 @@ def run_sight_bench(rows: list, sights: list[int | None], trials: int, config: P
         w = csv.writer(f)
         w.writerow(["row", "knows", "median_steps_to_100", "mean_steps_to_100", "reached", "trials", "vs_oracle"])
         for (rid, sight), s in table.items():
-            w.writerow([rid, "oracle" if sight == "oracle" else sight_label(sight), _fmt(s["median"]),
+            w.writerow([rid, ORACLE if sight == ORACLE else sight_label(sight), _fmt(s["median"]),
                         _fmt(s["mean"]), s["reached"], s["trials"], _fmt(s["vs_oracle"], 3)])
     doc = {"format": FORMAT, "command": command, "argv": list(sys.argv), "created": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
            "cpus": os.cpu_count(), "config": dataclasses.asdict(config), "trials": trials, "extend": extend,

@@ -59,6 +59,7 @@ from mcap.writer import CompressionType, Writer
 
 from swarm import __version__
 from swarm import protocol as P
+from swarm.geometry import window_slices
 from swarm.planners.binswarm import PLAN_KEY, RoutePlan
 from tools.recording import Recording, RecordingError, read_recording
 
@@ -457,7 +458,7 @@ def targets_entity(ts: int, found: list[tuple[int, int]], height: int) -> dict:
 def still_sensing(cells: list[tuple[int, int]], searched: np.ndarray) -> list[tuple[int, int]]:
     """The cells whose 3x3 window holds an unsearched cell: the viewpoints a binswarm robot has not
     skipped yet (it passes over those that would sense nothing)."""
-    return [(r, c) for r, c in cells if not searched[max(r - 1, 0):r + 2, max(c - 1, 0):c + 2].all()]
+    return [c for c in cells if not searched[window_slices(searched.shape, c)].all()]
 
 
 def deletion(ts: int, eid: str) -> dict:

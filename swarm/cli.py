@@ -30,7 +30,7 @@ class Parser(argparse.ArgumentParser):
 def add_scenario_arguments(p: argparse.ArgumentParser) -> None:
     """The options SPEC §6 fixes for both `sim` and `launch`, plus the algorithm's parameters."""
     from swarm.planners import ALGORITHMS
-    from swarm.scenario import DEFAULT_MAP
+    from world.scenario import DEFAULT_MAP
 
     g = p.add_argument_group("scenario (SPEC §6)")
     g.add_argument("--map", default=DEFAULT_MAP, metavar="PATH|random:WxH[:seed=S]",
@@ -49,8 +49,8 @@ def add_scenario_arguments(p: argparse.ArgumentParser) -> None:
 
 def add_algorithm_arguments(p: argparse.ArgumentParser) -> None:
     """The algorithm's parameters; defaults come from the core's dataclasses (one source)."""
-    from swarm.bin import BinParams
-    from swarm.dmpc import DmpcParams
+    from swarm.core.bin import BinParams
+    from swarm.core.dmpc import DmpcParams
 
     b, d = BinParams(), DmpcParams()
     a = p.add_argument_group("algorithm parameters")
@@ -68,8 +68,8 @@ def add_algorithm_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def planner_config(args: argparse.Namespace):
-    from swarm.bin import BinParams
-    from swarm.dmpc import DmpcParams
+    from swarm.core.bin import BinParams
+    from swarm.core.dmpc import DmpcParams
     from swarm.planners import PlannerConfig
 
     try:
@@ -117,7 +117,7 @@ def check_planner_options(name: str, config) -> None:
 def scenario_from(args: argparse.Namespace):
     """Resolve the scenario options, turning every input problem into a UsageError."""
     from swarm.planners import UnknownAlgorithm, planner_class
-    from swarm.scenario import ScenarioError, build_scenario
+    from world.scenario import ScenarioError, build_scenario
     from world.maps import MapError
 
     try:
@@ -171,7 +171,7 @@ def add_bus_arguments(p: argparse.ArgumentParser, run_help: str = "run id") -> N
 
 
 def endpoints(values: list[str] | None, what: str) -> list[str]:
-    from swarm.supervisor import parse_endpoint
+    from swarm.net.supervisor import parse_endpoint
 
     for v in values or []:
         try:
@@ -182,7 +182,7 @@ def endpoints(values: list[str] | None, what: str) -> list[str]:
 
 
 def check_run_id(run: str) -> str:
-    from swarm.protocol import RUN_ID
+    from swarm.net.protocol import RUN_ID
 
     if not RUN_ID.match(run):
         raise UsageError(f"--run {run!r}: use 1-64 letters, digits, '-' or '_'")
@@ -191,7 +191,7 @@ def check_run_id(run: str) -> str:
 
 def cmd_launch(args: argparse.Namespace) -> int:
     from swarm.planners import planner_class
-    from swarm.supervisor import (LaunchError, Supervisor, Terminated, install_signal_handlers, new_run_id,
+    from swarm.net.supervisor import (LaunchError, Supervisor, Terminated, install_signal_handlers, new_run_id,
                                   run_metadata, write_result)
 
     scenario = scenario_from(args)
@@ -202,7 +202,7 @@ def cmd_launch(args: argparse.Namespace) -> int:
         endpoints([args.listen], "--listen")
     if args.external_robots and not args.listen:
         raise UsageError("--external-robots needs --listen tcp/IP:PORT so that robots can reach the router")
-    from swarm.faults import FaultSpecError, parse_fault
+    from swarm.net.faults import FaultSpecError, parse_fault
 
     try:
         faults = [parse_fault(f, scenario.robots) for f in args.fault or []]
@@ -248,7 +248,7 @@ def cmd_launch(args: argparse.Namespace) -> int:
 
 
 def cmd_record(args: argparse.Namespace) -> int:
-    from tools import recorder
+    from swarm.net import recorder
 
     return recorder.main(endpoints(args.connect, "--connect"), check_run_id(args.run), args.out, args.meta, args.map)
 
@@ -296,14 +296,14 @@ def cmd_recover(args: argparse.Namespace) -> int:
 
 
 def cmd_rogue(args: argparse.Namespace) -> int:
-    from tools import rogue
+    from swarm.net import rogue
 
     return rogue.main(endpoints(args.connect, "--connect"), check_run_id(args.run), args.key, args.from_step,
                       args.seconds)
 
 
 def cmd_world(args: argparse.Namespace) -> int:
-    from world import process
+    from swarm.net import world as process
 
     scenario = scenario_from(args)
     return process.main(endpoints(args.connect, "--connect"), check_run_id(args.run), scenario, args.algorithm,
@@ -311,7 +311,7 @@ def cmd_world(args: argparse.Namespace) -> int:
 
 
 def cmd_robot(args: argparse.Namespace) -> int:
-    from swarm import robot
+    from swarm.net import robot
 
     if args.id < 0:
         raise UsageError(f"--id must be >= 0, got {args.id}")
@@ -439,7 +439,7 @@ def build_parser() -> Parser:
     export.add_arguments(p)
     p.set_defaults(func=export.run)
 
-    from tools import bench
+    from tools.bench import tables as bench
 
     p = sub.add_parser("bench", help="reproduce the paper's Tables III and IV (and --timing, --swarm, --faults, "
                                      "--sight)",

@@ -13,12 +13,12 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from swarm.belief import Belief, Observation
-from swarm.cooperation import Token, decision_order
-from swarm.geometry import heading_of, window_slices
+from swarm.core.belief import Belief, Observation
+from swarm.core.cooperation import Token, decision_order
+from swarm.core.geometry import heading_of, window_slices
 from swarm.planners import DecisionContext, Planner, PlannerConfig, make_planner, take_turn
-from swarm.result import RunResult
-from swarm.scenario import Scenario
+from swarm.core.result import RunResult
+from world.scenario import Scenario
 from world.model import World
 
 log = logging.getLogger(__name__)

@@ -10,7 +10,7 @@ wrote:
   after its last alive step (``died_at``). A step event missing from the recording is
   filled from that step's observations (``ObservationMsg.cell``) or the run result, if recorded;
   a truncated recording simply has fewer steps;
-* **coverage** with :func:`swarm.metrics.coverage_curve` -- float for float the run result's
+* **coverage** with :func:`swarm.core.metrics.coverage_curve` -- float for float the run result's
   ``coverage`` (the world divides the same integer count by the same H*W) -- and Cov, free
   coverage, Suc, steps to 95/99/100 % of free coverage, per-robot distance, turns, revisits;
 * **timing** per step: the robots' own phase split (``MoveMsg.timing``: sense, exchange, token,
@@ -18,7 +18,7 @@ wrote:
   log times, the time from a step event to the last move of that step and to the next event;
 * **bus accounting**: messages and bytes per key (every record, invalid ones too), how many did
   not validate, and per sender the envelope ``seq`` numbers that are missing (gaps) or repeated
-  (duplicates), from the raw envelope (:func:`swarm.protocol.unpack_envelope`), so even
+  (duplicates), from the raw envelope (:func:`swarm.net.protocol.unpack_envelope`), so even
   invalid-but-ours messages count. Liveliness records carry no envelope and are left out.
 
 Queries and replies count on their own sequence (they are not published samples, so a recorder
@@ -47,8 +47,8 @@ from typing import Any
 
 import numpy as np
 
-from swarm import metrics as M
-from swarm import protocol as P
+from swarm.core import metrics as M
+from swarm.net import protocol as P
 from tools.recording import KIND_LIVELINESS, KIND_SAMPLE, Recording, RecordingError, read_recording
 
 FORMAT = "binswarm.analysis/1"
@@ -273,7 +273,7 @@ def analyse_recording(rec: Recording) -> Analysis:
             died_at[i] = end
         paths.append(np.asarray([positions[k][i] for k in range(max(end, -1) + 1)], dtype=np.int64).reshape(-1, 2))
 
-    # -- coverage and the metrics of swarm.metrics
+    # -- coverage and the metrics of swarm.core.metrics
     coverage = [float(x) for x in M.coverage_curve(paths, shape, steps)]
     world_cov = [steps_ev[k][1].coverage for k in range(steps + 1) if k in steps_ev]
     world_cov_ok = all(coverage[k] == steps_ev[k][1].coverage for k in range(steps + 1) if k in steps_ev)

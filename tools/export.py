@@ -12,7 +12,7 @@ topic                     schema                  content
                                                   plus ``red/green/blue/alpha`` (uint8) so obstacles
                                                   are opaque and free cells transparent
 ``/coverage``             foxglove.Grid           per step: ``searched`` (uint8 0/1), recomputed from
-                                                  the paths (``swarm.metrics.searched_after``)
+                                                  the paths (``swarm.core.metrics.searched_after``)
 ``/bin``                  foxglove.Grid           per step: ``activity`` (float32), the BIN every
                                                   robot holds (identical under full sharing),
                                                   recomputed exactly from the paths
@@ -58,8 +58,8 @@ import numpy as np
 from mcap.writer import CompressionType, Writer
 
 from swarm import __version__
-from swarm import protocol as P
-from swarm.geometry import window_slices
+from swarm.net import protocol as P
+from swarm.core.geometry import window_slices
 from swarm.planners.binswarm import PLAN_KEY, RoutePlan
 from tools.recording import Recording, RecordingError, read_recording
 
@@ -677,7 +677,7 @@ def _events(run: _Run) -> list[tuple[int, str, dict]]:
 
 def _step_stream(run: _Run) -> Iterator[tuple[int, str, dict]]:
     """(log_time, topic, message) of the map and of every step, in step order."""
-    from swarm.metrics import searched_after
+    from swarm.core.metrics import searched_after
     from swarm.sim import bin_snapshots_from_paths
 
     h, w = run.obstacles.shape

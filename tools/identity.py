@@ -55,7 +55,7 @@ def map_spec(name: str) -> str | None:
 def digest(case: Case) -> str | None:
     from swarm.planners import PlannerConfig
     from swarm.sim import simulate
-    from swarm.scenario import build_scenario
+    from world.scenario import build_scenario
 
     spec = map_spec(case.map)
     if spec is None:

@@ -26,7 +26,7 @@ import msgpack
 from mcap.reader import make_reader
 from mcap.stream_reader import StreamReader
 
-from swarm import protocol as P
+from swarm.net import protocol as P
 from world.maps import GridMap, parse_map
 
 log = logging.getLogger(__name__)

@@ -6,7 +6,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from pathlib import Path
 
-from tools.recorder import McapSink, Sample
+from swarm.net.recorder import McapSink, Sample
 from tools.recording import read_one
 
 

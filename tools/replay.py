@@ -8,7 +8,7 @@
   it received -- with the core, and checks that the recorded move and the token it handed on
   (VBIN bit for bit, decided cells, planned paths, planner data) match. A robot that made no
   move (it died or froze) is skipped, as the swarm went around it; the robot after it planned on
-  a token rebuilt as it did (:func:`swarm.robot.token_around`). A robot that made no move the
+  a token rebuilt as it did (:func:`swarm.net.robot.token_around`). A robot that made no move the
   step before resynchronised: it plans on the state the world served (recorded, as every served
   reply is) and, if its process was restarted (its messages' sequence numbers start again), with
   an empty planner memory.
@@ -24,13 +24,13 @@ from pathlib import Path
 
 import numpy as np
 
-from swarm import protocol as P
-from swarm.belief import Belief
-from swarm.cooperation import Token, decision_order
-from swarm.geometry import heading_of
+from swarm.net import protocol as P
+from swarm.core.belief import Belief
+from swarm.core.cooperation import Token, decision_order
+from swarm.core.geometry import heading_of
 from swarm.planners import DecisionContext, make_planner, take_turn
 from swarm.planners.base import config_from_dict
-from swarm.robot import observation_of, resynced, token_around, token_from_msg, token_to_msg
+from swarm.net.robot import observation_of, resynced, token_around, token_from_msg, token_to_msg
 from tools.recording import KIND_LIVELINESS, Recording, RecordingError, read_recording
 
 log = logging.getLogger(__name__)
@@ -196,7 +196,7 @@ def verify(rec: Recording) -> Verification:
 
 def publish(rec: Recording, speed: float, listen: str | None, wait_s: float) -> int:
     """Re-publish the recording on a router of our own; returns the number of samples sent."""
-    from swarm.transport import free_port, open_session
+    from swarm.net.transport import free_port, open_session
 
     endpoint = listen or f"tcp/127.0.0.1:{free_port()}"
     session = open_session("router", listen=[endpoint])

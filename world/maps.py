@@ -24,7 +24,7 @@ from pathlib import Path
 
 import numpy as np
 
-from swarm.geometry import dilate
+from swarm.core.geometry import dilate
 
 log = logging.getLogger(__name__)
 

@@ -10,8 +10,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from swarm.belief import Observation
-from swarm.geometry import window_slices
+from swarm.core.belief import Observation
+from swarm.core.geometry import window_slices
 
 Cell = tuple[int, int]
 

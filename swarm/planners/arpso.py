@@ -66,11 +66,11 @@ from typing import Any
 
 import numpy as np
 
-from swarm.belief import Belief
-from swarm.cooperation import Cell, Token
-from swarm.geometry import DIRECTIONS, WINDOW
+from swarm.core.belief import Belief
+from swarm.core.cooperation import Cell, Token
+from swarm.core.geometry import DIRECTIONS, WINDOW
 from swarm.planners.base import Decision, DecisionContext, Planner, parse_options
-from swarm.rng import Purpose
+from swarm.core.rng import Purpose
 
 BESTS_KEY = "pso_bests"
 TIE_TOLERANCE = 1e-9

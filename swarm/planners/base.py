@@ -14,12 +14,12 @@ from typing import Any, ClassVar, get_type_hints
 
 import numpy as np
 
-from swarm.belief import Belief
-from swarm.bin import BinParams
-from swarm.cooperation import Cell, Token, legal_moves, record_decision
-from swarm.dmpc import DmpcParams
-from swarm.geometry import DIRECTIONS
-from swarm.rng import Purpose, rng_for
+from swarm.core.belief import Belief
+from swarm.core.bin import BinParams
+from swarm.core.cooperation import Cell, Token, legal_moves, record_decision
+from swarm.core.dmpc import DmpcParams
+from swarm.core.geometry import DIRECTIONS
+from swarm.core.rng import Purpose, rng_for
 
 
 @dataclass(frozen=True)

@@ -4,10 +4,10 @@ from __future__ import annotations
 
 import numpy as np
 
-from swarm.cooperation import Token
-from swarm.geometry import DIRECTIONS
+from swarm.core.cooperation import Token
+from swarm.core.geometry import DIRECTIONS
 from swarm.planners.base import Decision, DecisionContext, Planner, choose
-from swarm.rng import Purpose
+from swarm.core.rng import Purpose
 
 
 class BinPlanner(Planner):

@@ -24,10 +24,10 @@ What it takes from the paper
 What it adds
 ------------
 1. **Optimistic viewpoint routing.** Every known obstacle is avoided; every unknown cell counts as
-   free. The cells to cover are the unsearched ones a robot could sense (:class:`swarm.routing.
+   free. The cells to cover are the unsearched ones a robot could sense (:class:`swarm.core.routing.
    Geometry`); viewpoints come from greedy set cover (diagonal lanes 5 apart, which the oracle
    also weighs, can be added with ``viewpoints``), and routes minimise the makespan with local
-   search (:mod:`swarm.routing`, shared with the oracle).
+   search (:mod:`swarm.core.routing`, shared with the oracle).
 2. **Re-planning on a receding horizon: a warm repair against a plan from scratch.** At every
    re-plan the current routes are repaired: viewpoints already seen, or found to be obstacles or
    unreachable, are dropped; cells no remaining viewpoint covers get new viewpoints (greedy
@@ -49,7 +49,7 @@ What it adds
    longest planned route no longer fits in the steps left, the plan is made in *budget mode*:
    the repaired plan and fresh ones compete, each as it is and trimmed to the steps left (and
    10-30 % more, since viewpoints swept on the way shorten routes), dropping the viewpoints with
-   the least gain per move (:func:`swarm.routing.trim_to_budget`); every variant is rehearsed up
+   the least gain per move (:func:`swarm.core.routing.trim_to_budget`); every variant is rehearsed up
    to the budget and the one covering the most cells by then wins. Fresh plans then come from
    the wide viewpoint sets too, since lanes sense the most per move. In budget mode the plan is
    re-made every ``budget_replan_every`` steps (default: every step on maps of at most
@@ -77,7 +77,7 @@ Everything is deterministic, so `swarm launch` reproduces `swarm sim`.
 Scale
 -----
 The routing loops (distance fields, viewpoint cover, route construction and local search,
-rehearsal, budget trim) are compiled (:mod:`swarm.route_kernels`): on 40x40 a re-plan takes
+rehearsal, budget trim) are compiled (:mod:`swarm.core.route_kernels`): on 40x40 a re-plan takes
 about 7 ms (median while searching; 2 ms on 20x20) and the mean decision, re-planning included,
 stays under 1 ms. Routing needs a distance field per viewpoint: past
 ``max_cells`` map cells (default 2500, a 50x50 map) binswarm falls back to the ``frontier``
@@ -92,13 +92,13 @@ from typing import Any
 
 import numpy as np
 
-from swarm import route_kernels
-from swarm.cooperation import Token
+from swarm.core import route_kernels
+from swarm.core.cooperation import Token
 from swarm.planners.base import Decision, DecisionContext, Planner, parse_options
 from swarm.planners.frontier import (FrontierPlanner, Goal, PaddedGrid, Search, first_move,
                                      padded_grid, route, wavefront)
-from swarm.rng import Purpose
-from swarm.routing import (Fields, Geometry, Plan, Rehearsal, RouteSearch, best_by_budget, greedy_complete,
+from swarm.core.rng import Purpose
+from swarm.core.routing import (Fields, Geometry, Plan, Rehearsal, RouteSearch, best_by_budget, greedy_complete,
                            rehearse, viewpoint_kinds, viewpoint_sets)
 
 PLAN_KEY = "binswarm_plan"  # token.extra: the plan made this step by the first robot of the order
@@ -194,7 +194,7 @@ class RoutePlan:
 
     def route_cells(self, robot: int, width: int) -> list[tuple[int, int]]:
         """Robot ``robot``'s viewpoints as (row, col) cells of a map ``width`` wide: the routes hold
-        flat indices of the map padded by a wall ring (:class:`swarm.routing.Geometry`), which is
+        flat indices of the map padded by a wall ring (:class:`swarm.core.routing.Geometry`), which is
         what the robots route on; readers of a recording want cells."""
         stride = width + 2
         return [(v // stride - 1, v % stride - 1) for v in self.routes[robot]]

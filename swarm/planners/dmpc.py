@@ -8,10 +8,10 @@ from __future__ import annotations
 
 import numpy as np
 
-from swarm.cooperation import Token
-from swarm.dmpc import plan
+from swarm.core.cooperation import Token
+from swarm.core.dmpc import plan
 from swarm.planners.base import Decision, DecisionContext, Planner
-from swarm.rng import Purpose
+from swarm.core.rng import Purpose
 
 
 class DmpcPlanner(Planner):

@@ -57,10 +57,10 @@ from typing import Any
 
 import numpy as np
 
-from swarm.cooperation import Cell, Token
-from swarm.geometry import DIRECTIONS
+from swarm.core.cooperation import Cell, Token
+from swarm.core.geometry import DIRECTIONS
 from swarm.planners.base import Decision, DecisionContext, Planner, parse_options
-from swarm.rng import Purpose
+from swarm.core.rng import Purpose
 
 GOALS_KEY = "frontier_goals"
 TIE_TOLERANCE = 1e-9

@@ -46,7 +46,7 @@ The plan (computed once, in ``bind_ground_truth``)
    longest route and lowers ``sum((L / max L) ** 12)`` over the route lengths (a smooth stand-in
    for comparing the sorted lengths). The search stops after ``search_work`` candidate
    positions (a work cap, not a clock: the plan is the same on any machine and under any load).
-   The search is compiled (:mod:`swarm.route_kernels`): a whole plan takes about 0.03 s per
+   The search is compiled (:mod:`swarm.core.route_kernels`): a whole plan takes about 0.03 s per
    20x20 and 0.2 s per 40x40 instance on this project's machine. The cap (3 million) is where
    more work stopped paying: on the first 12 40x40 bench instances the median makespan is 133
    at 1 million, 129 at 3 and at 10 million.
@@ -97,10 +97,10 @@ from typing import Any
 
 import numpy as np
 
-from swarm import route_kernels
-from swarm.cooperation import Token
+from swarm.core import route_kernels
+from swarm.core.cooperation import Token
 from swarm.planners.base import Decision, DecisionContext, Planner, parse_options
-from swarm.routing import (INF, Fields, Geometry, Plan, Rehearsal, RouteSearch, best_by_budget, rehearse,
+from swarm.core.routing import (INF, Fields, Geometry, Plan, Rehearsal, RouteSearch, best_by_budget, rehearse,
                            viewpoint_kinds, viewpoint_sets)
 
 MEMORY_KEY = "oracle_next"  # index of the next viewpoint of the robot's route

@@ -4,9 +4,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from swarm.cooperation import Token
+from swarm.core.cooperation import Token
 from swarm.planners.base import Decision, DecisionContext, Planner
-from swarm.rng import Purpose
+from swarm.core.rng import Purpose
 
 
 class RandomPlanner(Planner):

@@ -8,7 +8,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from swarm.metrics import coverage_curve
+from swarm.core.metrics import coverage_curve
 from tools.analyse import analyse_file
 from tools.recording import read_recording
 from tools.replay import verify

@@ -2,8 +2,8 @@ import json
 
 import numpy as np
 
-from swarm.metrics import coverage_curve
-from swarm.scenario import build_scenario, default_steps, default_targets
+from swarm.core.metrics import coverage_curve
+from world.scenario import build_scenario, default_steps, default_targets
 from swarm.sim import simulate
 from world.maps import DEFAULT_STARTS_20x20
 

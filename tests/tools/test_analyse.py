@@ -7,7 +7,7 @@ import msgpack
 import pytest
 from mcap.writer import CompressionType, Writer
 
-from swarm import protocol as P
+from swarm.net import protocol as P
 from tools import analyse
 from tools.recording import MAP_ATTACHMENT, MESSAGE_ENCODING, RUN_METADATA, read_recording
 

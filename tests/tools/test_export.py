@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 from mcap.reader import make_reader
 
-from swarm import protocol as P
+from swarm.net import protocol as P
 from swarm.planners.base import config_from_dict
 from swarm.planners.binswarm import RoutePlan
 from swarm.sim import bin_snapshots_from_paths

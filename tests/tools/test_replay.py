@@ -5,10 +5,10 @@ import time
 
 import zenoh
 
-from swarm import protocol as P
+from swarm.net import protocol as P
 from swarm.cli import main
-from swarm.transport import free_port, open_session
-from tools.recorder import McapSink, Sample
+from swarm.net.transport import free_port, open_session
+from swarm.net.recorder import McapSink, Sample
 from tools.recording import read_recording
 
 

@@ -1,6 +1,6 @@
 """Beliefs made by hand for planner tests."""
 
-from swarm.belief import Belief
+from swarm.core.belief import Belief
 
 
 def belief(shape: tuple[int, int], unsearched: list[tuple[slice, slice]] = (),

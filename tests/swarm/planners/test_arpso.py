@@ -9,9 +9,9 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from swarm.belief import Belief
-from swarm.cooperation import Token
-from swarm.geometry import DIRECTIONS
+from swarm.core.belief import Belief
+from swarm.core.cooperation import Token
+from swarm.core.geometry import DIRECTIONS
 from swarm.planners import DecisionContext, PlannerConfig, make_planner, take_turn
 from swarm.planners.arpso import (
     BESTS_KEY,
@@ -24,7 +24,7 @@ from swarm.planners.arpso import (
     ratio,
     window_cells,
 )
-from swarm.scenario import build_scenario
+from world.scenario import build_scenario
 from tests.swarm.planners.beliefs import belief
 from swarm.sim import simulate
 

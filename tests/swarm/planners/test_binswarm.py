@@ -10,15 +10,15 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from swarm.belief import Belief
-from swarm.cooperation import Token
-from swarm.metrics import steps_to
+from swarm.core.belief import Belief
+from swarm.core.cooperation import Token
+from swarm.core.metrics import steps_to
 from swarm.planners import DecisionContext, PlannerConfig, make_planner, take_turn
 from swarm.planners.binswarm import (MEMORY_KEY, PLAN_KEY, BinswarmParams, LazySearch, RoutePlan,
                                      repair_viewpoints)
 from swarm.planners.frontier import Search, padded_grid, wavefront
-from swarm.routing import Geometry
-from swarm.scenario import build_scenario
+from swarm.core.routing import Geometry
+from world.scenario import build_scenario
 from swarm.sim import RobotState, decide_step, simulate
 
 # (map, robots, seed, the paper-like step limit): small, fixed instances
@@ -219,10 +219,10 @@ def test_prepare_compiles_the_kernels_in_a_fresh_process():
 
     kernels = ("('bfs_fields', 'flood', 'greedy_cover', 'prune', 'nearest_neighbour', 'smallest_cut', 'search', "
                "'rehearse', 'move', 'trim', 'assign')")
-    compiled = ("from swarm.planners import planner_class; from swarm import route_kernels as K; "
+    compiled = ("from swarm.planners import planner_class; from swarm.core import route_kernels as K; "
                 "planner_class('binswarm').prepare(); planner_class('proposed').prepare(); "
                 f"print(all(len(getattr(K, f).signatures) == 1 for f in {kernels}))")
-    cached = ("from swarm.planners import planner_class; from swarm import route_kernels as K; "
+    cached = ("from swarm.planners import planner_class; from swarm.core import route_kernels as K; "
               "planner_class('binswarm').prepare(); "
               f"print(all(sum(getattr(K, f).stats.cache_hits.values()) == 1 for f in {kernels}))")
     for code in (compiled, cached):

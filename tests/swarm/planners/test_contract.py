@@ -3,9 +3,9 @@
 import numpy as np
 import pytest
 
-from swarm.metrics import coverage_curve, targets_found
+from swarm.core.metrics import coverage_curve, targets_found
 from swarm.planners import ALGORITHMS, REGISTRY, make_planner
-from swarm.scenario import build_scenario
+from world.scenario import build_scenario
 from swarm.sim import simulate
 from world.maps import GridMap
 

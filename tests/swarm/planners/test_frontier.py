@@ -7,9 +7,9 @@ import msgpack
 import numpy as np
 import pytest
 
-from swarm.belief import Belief
-from swarm.cooperation import Token, legal_moves
-from swarm.geometry import DIRECTIONS
+from swarm.core.belief import Belief
+from swarm.core.cooperation import Token, legal_moves
+from swarm.core.geometry import DIRECTIONS
 from swarm.planners import DecisionContext, PlannerConfig, make_planner, take_turn
 from swarm.planners.frontier import (
     GOALS_KEY,
@@ -20,7 +20,7 @@ from swarm.planners.frontier import (
     discount,
     padded_grid,
 )
-from swarm.scenario import build_scenario
+from world.scenario import build_scenario
 from tests.swarm.planners.beliefs import belief
 from swarm.sim import simulate
 

@@ -8,13 +8,13 @@ from collections import deque
 import numpy as np
 import pytest
 
-from swarm.belief import Belief
-from swarm.cooperation import Token
-from swarm.metrics import steps_to
+from swarm.core.belief import Belief
+from swarm.core.cooperation import Token
+from swarm.core.metrics import steps_to
 from swarm.planners import DecisionContext, PlannerConfig, make_planner, planner_class
 from swarm.planners.oracle import OracleParams, OraclePlanner, build_plan, naive_bound
-from swarm.routing import Geometry, RouteSearch, distance_fields, split_tour, viewpoint_sets
-from swarm.scenario import build_scenario
+from swarm.core.routing import Geometry, RouteSearch, distance_fields, split_tour, viewpoint_sets
+from world.scenario import build_scenario
 from swarm.sim import simulate
 from world.maps import GridMap
 

@@ -1,0 +1,62 @@
+"""What one robot knows: which cells are searched, which are known obstacles, and its BIN.
+
+Every robot keeps its own copy; under full sharing of observations (SPEC §1) the copies are
+identical, which is what lets the distributed swarm reproduce the lockstep simulator exactly.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from swarm.core.bin import BinParams, external_input, integrate
+from swarm.core.geometry import window_slices
+
+
+@dataclass
+class Observation:
+    """A robot's 3x3 window at one step: its cell and the obstacle flags of the clipped window."""
+
+    robot: int
+    step: int
+    cell: tuple[int, int]
+    obstacles: np.ndarray  # bool, the clipped window's shape
+    targets: tuple[tuple[int, int], ...] = ()
+
+
+@dataclass
+class Belief:
+    searched: np.ndarray  # bool (H, W)
+    obstacle: np.ndarray  # bool (H, W): known obstacles
+    Q: np.ndarray  # float (H, W): BIN activity
+    params: BinParams = field(default_factory=BinParams)
+
+    @classmethod
+    def empty(cls, shape: tuple[int, int], params: BinParams | None = None) -> "Belief":
+        """Algorithm 1: everything unsearched, Q = 0."""
+        return cls(np.zeros(shape, bool), np.zeros(shape, bool), np.zeros(shape, float),
+                   params or BinParams())
+
+    @property
+    def shape(self) -> tuple[int, int]:
+        return self.Q.shape  # type: ignore[return-value]
+
+    def apply(self, obs: Observation) -> None:
+        """Mark an observed window searched and record its obstacles (Algorithm 2, lines 1-3)."""
+        rs, cs = window_slices(self.shape, obs.cell)
+        window = np.asarray(obs.obstacles, bool)
+        if window.shape != (rs.stop - rs.start, cs.stop - cs.start):
+            raise ValueError(f"observation window {window.shape} does not fit cell {obs.cell}")
+        self.searched[rs, cs] = True
+        self.obstacle[rs, cs] = window
+
+    def rho(self) -> np.ndarray:
+        return external_input(self.searched, self.obstacle, self.params.C)
+
+    def update_bin(self) -> None:
+        """Algorithm 2, lines 4-9: integrate eq. (4) for one robot step."""
+        self.Q = integrate(self.Q, self.rho(), self.params)
+
+    def copy(self) -> "Belief":
+        return Belief(self.searched.copy(), self.obstacle.copy(), self.Q.copy(), self.params)

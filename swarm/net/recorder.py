@@ -1,0 +1,187 @@
+"""`swarm record` (started by `swarm launch`): write every bus sample of a run to MCAP, unchanged.
+
+Zenoh callbacks only enqueue; one thread owns the MCAP writer (it has no locks). Chunks are
+closed every half second -- also while the bus is quiet -- or every 200 messages, so a SIGKILL
+loses well under a second of traffic. SIGTERM finishes the file properly (summary and index).
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import queue
+import signal
+import threading
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import msgpack
+import zenoh
+from mcap.writer import CompressionType, Writer
+
+from swarm import __version__
+from swarm.net import protocol as P
+from swarm.net.transport import open_session
+from tools.recording import KIND_LIVELINESS, KIND_SAMPLE, MAP_ATTACHMENT, MESSAGE_ENCODING, RUN_METADATA
+
+log = logging.getLogger(__name__)
+
+FLUSH_EVERY_S = 0.5
+FLUSH_EVERY_MESSAGES = 200
+DRAIN_AFTER_DONE_S = 0.3
+
+
+def ntp64_to_ns(t: int) -> int:
+    """Zenoh timestamps are NTP64 (32.32 fixed point seconds since the UNIX epoch)."""
+    return (t >> 32) * 1_000_000_000 + (((t & 0xFFFFFFFF) * 1_000_000_000) >> 32)
+
+
+@dataclass
+class Sample:
+    key: str
+    kind: str
+    data: bytes
+    publish_ns: int
+    log_ns: int
+
+
+class McapSink:
+    """One MCAP file: channels per key, per-channel sequences, periodic flushes."""
+
+    def __init__(self, path: Path, meta: dict[str, str], map_text: str | None) -> None:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        self.path = path
+        self.file = open(path, "wb")
+        self.writer = Writer(self.file, chunk_size=1 << 20, compression=CompressionType.ZSTD)
+        self.writer.start(profile="", library=f"binswarm {__version__}")
+        self.writer.add_metadata(RUN_METADATA, {k: str(v) for k, v in meta.items()})
+        if map_text is not None:
+            now = time.time_ns()
+            self.writer.add_attachment(now, now, MAP_ATTACHMENT, "text/plain", map_text.encode())
+        self.channels: dict[str, int] = {}
+        self.sequence: dict[int, int] = {}
+        self.count = 0
+        self.unflushed = 0
+        self.last_flush = time.monotonic()
+        self.writer.flush()
+
+    def write(self, s: Sample, sequence: int | None = None) -> None:
+        """Append one sample; ``sequence`` keeps a recorded one (recover), else it counts."""
+        cid = self.channels.get(s.key)
+        if cid is None:
+            cid = self.writer.register_channel(s.key, MESSAGE_ENCODING, 0,
+                                               {"zenoh.key": s.key, "binswarm.kind": s.kind})
+            self.channels[s.key] = cid
+            self.sequence[cid] = 0
+        seq = self.sequence[cid] if sequence is None else sequence
+        self.writer.add_message(cid, log_time=s.log_ns, data=s.data, publish_time=s.publish_ns, sequence=seq)
+        self.sequence[cid] = seq + 1
+        self.count += 1
+        self.unflushed += 1
+
+    def maybe_flush(self) -> None:
+        """Close the open chunk every half second (also when idle) or every 200 messages."""
+        if self.unflushed >= FLUSH_EVERY_MESSAGES or time.monotonic() - self.last_flush >= FLUSH_EVERY_S:
+            self.writer.flush()
+            self.file.flush()
+            self.last_flush = time.monotonic()
+            self.unflushed = 0
+
+    def finish(self) -> None:
+        self.writer.finish()
+        self.file.close()
+
+
+def publish_time(sample: zenoh.Sample, data: bytes) -> int:
+    ts = sample.timestamp
+    if ts is not None:
+        try:
+            return ntp64_to_ns(ts.get_time_as_ntp64())
+        except Exception:  # an odd timestamp: fall back to the sender's clock
+            pass
+    try:
+        t = P.unpack_envelope(data).get("t")
+        return int(t) if isinstance(t, int) and t >= 0 else 0
+    except P.ProtocolError:
+        return 0
+
+
+class RecorderProcess:
+    def __init__(self, session: zenoh.Session, run: str, sink: McapSink, secret: bytes | None = None) -> None:
+        self.session, self.run, self.sink = session, run, sink
+        self.secret = secret
+        self.inbox: "queue.Queue[Sample]" = queue.Queue()
+        self.stop = threading.Event()
+        self.done_at: float | None = None
+        self.handles: list[Any] = []
+
+    def on_sample(self, sample: zenoh.Sample) -> None:
+        key = str(sample.key_expr)
+        data = sample.payload.to_bytes()
+        self.inbox.put(Sample(key, KIND_SAMPLE, data, publish_time(sample, data), time.time_ns()))
+
+    def on_liveliness(self, sample: zenoh.Sample) -> None:
+        now = time.time_ns()
+        data = msgpack.packb({"alive": sample.kind == zenoh.SampleKind.PUT})
+        self.inbox.put(Sample(str(sample.key_expr), KIND_LIVELINESS, data, now, now))
+
+    def is_done(self, s: Sample) -> bool:
+        """Whether a sample on the done key is the run's own result, which ends the recording
+        (a rogue's garbage or spoof there must not: the recording would stop mid-run)."""
+        try:
+            P.decode(s.data, self.run, s.key, expect=P.DoneMsg, secret=self.secret)
+        except P.ProtocolError:
+            return False
+        return True
+
+    def run_loop(self) -> int:
+        self.handles.append(self.session.declare_subscriber(P.key_all(self.run), self.on_sample))
+        self.handles.append(self.session.liveliness().declare_subscriber(
+            P.key_alive_all(self.run), self.on_liveliness, history=True))
+        self.handles.append(self.session.liveliness().declare_token(P.key_alive(self.run, "recorder")))
+        done_key = P.key_done(self.run)
+        while True:
+            try:
+                s = self.inbox.get(timeout=0.2)
+                self.sink.write(s)
+                if s.key == done_key and self.done_at is None and self.is_done(s):
+                    self.done_at = time.monotonic()
+            except queue.Empty:
+                pass
+            self.sink.maybe_flush()
+            finished = self.done_at is not None and time.monotonic() - self.done_at > DRAIN_AFTER_DONE_S
+            if (self.stop.is_set() or finished) and self.inbox.empty():
+                break
+        for h in self.handles:
+            try:
+                h.undeclare()
+            except Exception:
+                pass
+        while not self.inbox.empty():
+            self.sink.write(self.inbox.get_nowait())
+        self.sink.finish()
+        log.info("recorded %d messages to %s", self.sink.count, self.sink.path)
+        return 0
+
+
+def main(connect: list[str], run: str, out: str, meta_json: str, map_spec: str | None) -> int:
+    from world.maps import format_map, load_map
+
+    meta = json.loads(meta_json) if meta_json else {}
+    meta.setdefault("run", run)
+    meta.setdefault("version", __version__)
+    map_text = format_map(load_map(map_spec)) if map_spec else None
+    session = open_session("client", connect=connect)
+    sink = McapSink(Path(out), meta, map_text)
+    rec = RecorderProcess(session, run, sink, P.secret_from_env())
+    signal.signal(signal.SIGTERM, lambda *_: rec.stop.set())
+    signal.signal(signal.SIGINT, lambda *_: rec.stop.set())
+    try:
+        return rec.run_loop()
+    finally:
+        try:
+            session.close()
+        except Exception:
+            pass

@@ -1,0 +1,370 @@
+"""`swarm robot`: one robot as its own OS process, over Zenoh.
+
+Each step: wait for the world's step event -> sense (query the world) -> publish the
+observation -> merge everyone's observations -> BIN update -> the decision chain (wait for the
+predecessor's token, or start it) -> send the move to the world and the token to the successor.
+The maths is the core's (swarm.core.belief, swarm.core.cooperation, swarm.planners): this module only adds
+transport and waiting, so the paths equal `swarm sim`'s.
+"""
+
+from __future__ import annotations
+
+import logging
+import queue
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from swarm.net import protocol as P
+from swarm.core.belief import Belief, Observation
+from swarm.core.bin import BinParams
+from swarm.core.cooperation import Token, decision_order, record_decision
+from swarm.core.geometry import heading_of
+from swarm.planners import DecisionContext, make_planner, take_turn
+from swarm.planners.base import config_from_dict
+from swarm.core.rng import Purpose, rng_for
+from swarm.net.transport import Bus, Inbound, open_session
+
+log = logging.getLogger(__name__)
+
+
+class RobotError(RuntimeError):
+    """The run cannot go on for this robot (no world, timeout); one line for the user."""
+
+
+def token_to_msg(token: Token, to: int, shape: tuple[int, int]) -> P.TokenMsg:
+    return P.TokenMsg(token.step, to, list(token.order), [(r, c[0], c[1]) for r, c in token.decided.items()],
+                      list(token.planned),
+                      None if token.vbin_Q is None else P.pack_float_grid(token.vbin_Q),
+                      None if token.vbin_searched is None else P.pack_bool_grid(token.vbin_searched),
+                      token.extra)
+
+
+def token_from_msg(msg: P.TokenMsg, shape: tuple[int, int], lo: float, hi: float) -> Token:
+    return Token(msg.step, list(msg.order), {r: (a, b) for r, a, b in msg.decided}, list(msg.planned),
+                 None if msg.vbin_q is None else P.unpack_float_grid(msg.vbin_q, shape, lo, hi),
+                 None if msg.vbin_searched is None else P.unpack_bool_grid(msg.vbin_searched, shape),
+                 dict(msg.extra))
+
+
+def token_around(step: int, order: list[int], held: P.TokenMsg | None, skipped: list[int],
+                 moves: dict[int, P.MoveMsg], shape: tuple[int, int], lo: float, hi: float) -> Token:
+    """The token a robot plans on when the chain goes around the ``skipped`` robots: the input
+    of the first of them (``held``; None: it was first in the order) plus the moves any of them
+    did make, so that nobody collides with those. `swarm replay --verify` rebuilds it the same way."""
+    token = Token(step, order) if held is None else token_from_msg(held, shape, lo, hi)
+    for robot in skipped:
+        move = moves.get(robot)
+        if move is not None:
+            record_decision(token, robot, move.cell, tuple(move.path))
+    return token
+
+
+def resynced(st: P.StateMsg, robot: int, shape: tuple[int, int], params: BinParams) -> tuple[Belief, int | None]:
+    """(the belief, the heading) a robot resumes with from the world's state (`swarm replay
+    --verify` rebuilds a resynchronised robot the same way)."""
+    belief = Belief(P.unpack_bool_grid(st.searched, shape), P.unpack_bool_grid(st.obstacle, shape),
+                    P.unpack_float_grid(st.q, shape, -params.D, params.B), params)
+    h = st.headings[robot]
+    return belief, (None if h < 0 else h)
+
+
+def observation_of(msg: P.ObservationMsg) -> Observation:
+    return Observation(msg.robot, msg.step, msg.cell, msg.obstacle_window(), tuple(msg.targets))
+
+
+@dataclass
+class Mailbox:
+    """Messages that arrived early (or from every peer) wait here until their step comes."""
+
+    steps: dict[int, P.StepMsg] = field(default_factory=dict)
+    obs: dict[int, dict[int, P.ObservationMsg]] = field(default_factory=dict)
+    tokens: dict[tuple[int, int], P.TokenMsg] = field(default_factory=dict)  # (step, to) -> token
+    token_times: dict[tuple[int, int], float] = field(default_factory=dict)  # when it arrived here
+    moves: dict[tuple[int, int], P.MoveMsg] = field(default_factory=dict)  # (step, robot) -> move
+    present: set[str] = field(default_factory=set)  # roles whose liveliness token is up
+    done: P.DoneMsg | None = None
+
+    def put(self, inbound: Inbound) -> None:
+        if inbound.alive is not None:
+            role = inbound.key.rsplit("/", 1)[-1]
+            (self.present.add if inbound.alive else self.present.discard)(role)
+            return
+        msg = inbound.env.msg if inbound.env else None
+        if isinstance(msg, P.StepMsg):
+            self.steps[msg.step] = msg
+        elif isinstance(msg, P.ObservationMsg):
+            self.obs.setdefault(msg.step, {})[msg.robot] = msg
+        elif isinstance(msg, P.TokenMsg):
+            self.tokens[(msg.step, msg.to)] = msg
+            self.token_times.setdefault((msg.step, msg.to), time.monotonic())
+        elif isinstance(msg, P.MoveMsg):
+            self.moves[(msg.step, msg.robot)] = msg
+        elif isinstance(msg, P.DoneMsg):
+            self.done = msg
+
+    def latest_step(self, at_least: int) -> P.StepMsg | None:
+        """The newest step event not older than ``at_least`` (a robot that fell behind skips ahead)."""
+        ready = [k for k in self.steps if k >= at_least]
+        return self.steps[max(ready)] if ready else None
+
+    def forget_before(self, step: int) -> None:
+        for k in [k for k in self.steps if k < step]:
+            del self.steps[k]
+        for k in [k for k in self.obs if k < step]:
+            del self.obs[k]
+        for d in (self.tokens, self.token_times, self.moves):
+            for k in [k for k in d if k[0] < step]:
+                del d[k]
+
+
+@dataclass(frozen=True)
+class Faults:
+    """Decision-chain faults injected by the supervisor (``drop:vbin:P``, ``delay:vbin:MS``)."""
+
+    drop_token: float = 0.0
+    delay_token_ms: float = 0.0
+
+
+class RobotProcess:
+    """One robot. Tolerates peers that die, freeze or restart, and a world that restarts.
+
+    Waiting is bounded everywhere: a peer's observation that does not come within a quarter of
+    the step deadline is fetched from the world; a predecessor that is gone, or silent for a
+    quarter of the deadline, is skipped -- the robot takes over from the last token it saw
+    handed down the order. A robot that finds itself behind (frozen, restarted) fetches the
+    shared map and BIN from the world and rejoins.
+    """
+
+    def __init__(self, bus: Bus, robot: int, timeout: float = 30.0, faults: Faults = Faults()) -> None:
+        self.bus, self.robot, self.timeout, self.faults = bus, robot, timeout, faults
+        self.mail = Mailbox()
+        self.config: P.RunConfig | None = None
+        self.last_move: P.MoveMsg | None = None
+        self.skips = 0  # predecessors skipped
+
+    # -- waiting ---------------------------------------------------------------------------
+    def pump(self, ready, what: str, timeout: float | None = None, fail: bool = True):
+        """Drain the inbox until ``ready()`` returns something; after the timeout RobotError
+        (or None when ``fail`` is False)."""
+        deadline = time.monotonic() + (self.timeout if timeout is None else timeout)
+        while True:
+            got = ready()
+            if got is not None:
+                return got
+            left = deadline - time.monotonic()
+            if left <= 0:
+                if fail:
+                    raise RobotError(f"robot {self.robot}: timed out waiting for {what}")
+                return None
+            try:
+                self.mail.put(self.bus.inbox.get(timeout=min(left, 0.05)))
+            except queue.Empty:
+                pass
+
+    def query_world(self, key: str, msg, expect: type, what: str):
+        """A world query with bounded retries and backoff (the world may be restarting)."""
+        deadline = time.monotonic() + self.timeout
+        pause = 0.05
+        while True:
+            env = self.bus.query(key, msg, expect, timeout=1.0)
+            if env is not None:
+                return env.msg
+            if time.monotonic() + pause > deadline:
+                raise RobotError(f"robot {self.robot}: the world did not answer ({what})")
+            self.pump(lambda: None, "", timeout=pause, fail=False)
+            pause = min(pause * 2, 1.0)
+
+    def fetch_config(self) -> P.RunConfig:
+        return self.query_world(P.key_config(self.bus.run), None, P.RunConfig, "no world for this run")
+
+    # -- one step's pieces -----------------------------------------------------------------
+    def gather(self, step: int, wanted: set[int], wait_s: float) -> dict[int, P.ObservationMsg] | None:
+        """Everyone's observation of the step; the ones that do not arrive come from the world.
+        None when the world has moved on meanwhile (this robot was frozen or slow): a decision on
+        part of the step's observations would be stale and would not be the core's."""
+        have = lambda: self.mail.obs.get(step) if wanted <= set(self.mail.obs.get(step, {})) else None  # noqa: E731
+        got = self.pump(have, f"observations of step {step}", timeout=wait_s, fail=False)
+        if got is None:
+            got = self.mail.obs.setdefault(step, {})
+            for i in sorted(wanted - set(got)):
+                obs = self.query_world(P.key_obs_query(self.bus.run, i), P.SenseRequest(i, step), P.ObservationMsg,
+                                       f"observation of robot {i}")
+                if obs.step != step:
+                    return None
+                got[i] = obs
+        return got
+
+    def token_for(self, step: int, order: list[int], shape, lo: float, hi: float,
+                  wait_s: float) -> tuple[Token, list[int], list[int]]:
+        """(the token this robot plans on, the robots the chain went around for it, those of them
+        whose moves it kept clear of): normally its predecessor's token, around nobody.
+
+        Every robot hears every token, so it knows where the chain is: the *holder* is the
+        latest robot before it that has received its input. A holder that is gone, or has sat on
+        its input for ``wait_s``, is skipped -- by the first robot after it that is still
+        present, so the chain never forks (after ``2 * wait_s`` by whoever waits, in case the
+        robots in between are frozen too). The skipped robots' moves, if they made any, are
+        recorded in the token so that nobody collides with them.
+        """
+        me = order.index(self.robot)
+        if me == 0:
+            return Token(step, order), [], []
+        t0 = time.monotonic()
+        while True:
+            msg = self.mail.tokens.get((step, self.robot))
+            if msg is not None:
+                return token_from_msg(msg, shape, lo, hi), [], []
+            j = max([i for i in range(1, me) if (step, order[i]) in self.mail.tokens] + [0])
+            since = self.mail.token_times.get((step, order[j]), t0) if j > 0 else t0
+            waited = time.monotonic() - max(since, t0)
+            gone = lambda r: P.role_of_robot(r) not in self.mail.present  # noqa: E731
+            stuck = gone(order[j]) or waited > wait_s
+            if stuck and (all(gone(r) for r in order[j + 1:me]) or waited > 2 * wait_s):
+                return self.take_over(step, order, j, me, shape, lo, hi)
+            try:
+                self.mail.put(self.bus.inbox.get(timeout=0.01))
+            except queue.Empty:
+                pass
+
+    def take_over(self, step: int, order: list[int], j: int, me: int, shape, lo: float,
+                  hi: float) -> tuple[Token, list[int], list[int]]:
+        """Plan on the input of ``order[j]`` as if ``order[j:me]`` had not been there (what
+        :meth:`token_for` returns; the move names both lists, so replay can rebuild the token)."""
+        held = self.mail.tokens.get((step, order[j])) if j > 0 else None
+        moves = {r: m for (k, r), m in self.mail.moves.items() if k == step}
+        around = order[j:me]
+        self.skips += me - j
+        log.warning("robot %d: step %d: went around %s in the decision chain", self.robot, step, around)
+        kept = [r for r in around if r in moves]
+        return token_around(step, order, held, around, moves, shape, lo, hi), around, kept
+
+    def resync(self, step: int, shape, config) -> tuple[Belief, int | None] | None:
+        """The shared map and BIN after ``step``'s sensing, from the world (None: it is past that step)."""
+        st = self.query_world(P.key_state(self.bus.run), P.SenseRequest(self.robot, step), P.StateMsg, "state")
+        if st.step != step:
+            return None  # the world moved on meanwhile
+        log.warning("robot %d: resynchronised at step %d", self.robot, step)
+        return resynced(st, self.robot, shape, config.bin)
+
+    def send_token(self, token: Token, succ: int, shape) -> None:
+        f = self.faults
+        if f.drop_token > 0 and rng_for(int(self.config.seed), token.step, self.robot, Purpose.FAULT).random() < f.drop_token:
+            log.warning("robot %d: step %d: fault injection dropped the token to robot %d", self.robot, token.step, succ)
+            return
+        if f.delay_token_ms > 0:
+            time.sleep(f.delay_token_ms / 1e3)
+        self.bus.publish(P.key_token(self.bus.run, succ), token_to_msg(token, succ, shape))
+
+    # -- the run ---------------------------------------------------------------------------
+    def run(self) -> int:
+        run = self.bus.run
+        cfg = self.fetch_config()
+        if not 0 <= self.robot < cfg.robots:
+            raise RobotError(f"robot id {self.robot} is not in this run (robots 0..{cfg.robots - 1})")
+        self.config = cfg
+        shape = (cfg.height, cfg.width)
+        self.bus.limits = P.Limits(shape, cfg.robots, cfg.steps)
+        config = config_from_dict(cfg.params)
+        planner = make_planner(cfg.algorithm, config)
+        lo, hi = -config.bin.D, config.bin.B
+        wait_s = max(cfg.deadline_s / 4, 0.05)
+        self.bus.watch_liveliness(P.key_alive_all(run))
+        self.bus.subscribe(P.key_step(run), P.StepMsg)
+        self.bus.subscribe(P.key_done(run), P.DoneMsg)
+        self.bus.subscribe(P.key_obs(run), P.ObservationMsg)
+        self.bus.subscribe(P.key_token(run), P.TokenMsg)
+        self.bus.subscribe(P.key_move(run), P.MoveMsg)
+        self.bus.declare_alive(P.role_of_robot(self.robot))
+        belief: Belief | None = None  # None: must resync before deciding
+        heading: int | None = None
+        memory: dict = {}
+        prev_cell: tuple[int, int] | None = None
+        step = 0
+        while True:
+            ev = self.pump(lambda: self.mail.done or self.mail.latest_step(step) or self.repeat_request(step),
+                           f"step {step}")
+            if ev is True:  # the world restarted and asks again for a step we decided: resend
+                continue
+            if isinstance(ev, P.DoneMsg) or ev.final:
+                return 0
+            k = ev.step
+            positions = np.array(ev.positions, dtype=np.int64)
+            here = (int(positions[self.robot][0]), int(positions[self.robot][1]))
+            alive = np.array(ev.alive, bool)
+            if k != step and belief is not None:
+                belief = None  # we fell behind: what we know is stale
+            if not alive[self.robot]:  # the world counts us out this step; we rejoin later
+                step, belief = k + 1, None
+                continue
+            t_start = time.perf_counter()
+            obs = self.query_world(P.key_sense(run, self.robot), P.SenseRequest(self.robot, k), P.ObservationMsg,
+                                   f"sense at step {k}")
+            t_sensed = time.perf_counter()
+            if obs.step != k or obs.cell != here:
+                step = k + 1 if obs.step > k else k
+                belief = None  # the world moved on while we asked: take the next event, and resync then
+                continue
+            self.bus.publish(P.key_obs(run, self.robot), obs)
+            if belief is None and k > 0:
+                state = self.resync(k, shape, config)
+                if state is None:
+                    log.warning("robot %d: the world moved on while it resynchronised at step %d: it sits the "
+                                "step out", self.robot, k)
+                    step = k + 1
+                    continue
+                belief, heading = state
+            else:
+                if belief is None:
+                    belief = Belief.empty(shape, config.bin)
+                if prev_cell is not None:
+                    d = heading_of((here[0] - prev_cell[0], here[1] - prev_cell[1]))
+                    heading = d if d is not None else heading
+                got = self.gather(k, {i for i in range(cfg.robots) if alive[i]}, wait_s)
+                if got is None:
+                    log.warning("robot %d: the world moved on while it gathered step %d: it sits the step out",
+                                self.robot, k)
+                    step, belief = k + 1, None
+                    continue
+                for i in sorted(got):
+                    belief.apply(observation_of(got[i]))
+                belief.update_bin()
+            prev_cell = here
+            t_merged = time.perf_counter()
+            order = decision_order(positions, cfg.seed, k, alive)
+            token, around, kept = self.token_for(k, order, shape, lo, hi, wait_s)
+            t0 = time.perf_counter()
+            ctx = DecisionContext(self.robot, k, cfg.seed, positions, belief, heading, memory, cfg.steps)
+            decision = take_turn(planner, ctx, token)
+            t_done = time.perf_counter()
+            timing = {"sense": t_sensed - t_start, "exchange": t_merged - t_sensed, "token": t0 - t_merged,
+                      "decide": t_done - t0}
+            self.last_move = P.MoveMsg(self.robot, k, decision.next_cell(here), list(decision.path),
+                                       {key: v * 1e3 for key, v in timing.items()}, around, kept)
+            self.bus.publish(P.key_move(run, self.robot), self.last_move)
+            me = order.index(self.robot)
+            if me + 1 < len(order):
+                self.send_token(token, order[me + 1], shape)
+            self.mail.forget_before(k + 1)
+            step = k + 1
+
+    def repeat_request(self, step: int):
+        """A restarted world re-announces the step it resumed at; if we already decided that
+        step, our move may have been lost with the old world: send it again."""
+        last = self.last_move
+        if last is not None and last.step == step - 1 and step - 1 in self.mail.steps:
+            del self.mail.steps[step - 1]
+            self.bus.publish(P.key_move(self.bus.run, self.robot), last)
+            return True
+        return None
+
+
+def main(connect: list[str], run: str, robot: int, timeout: float = 30.0, faults: Faults = Faults()) -> int:
+    if not P.RUN_ID.match(run):
+        raise RobotError(f"--run {run!r}: letters, digits, '-' and '_' only")
+    bus = Bus(open_session("client", connect=connect), run, P.role_of_robot(robot), secret=P.secret_from_env())
+    try:
+        return RobotProcess(bus, robot, timeout, faults).run()
+    finally:
+        bus.close()

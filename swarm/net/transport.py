@@ -1,0 +1,202 @@
+"""The Zenoh edge: safe session configs, free ports, and a small bus wrapper.
+
+Zenoh's default config scouts over UDP multicast and listens on every interface. Nothing here
+ever does: multicast and gossip scouting are off and every endpoint is explicit, 127.0.0.1
+unless the user passes another. Shared memory is off (it grows the router and leaves files in
+/dev/shm) and the lease is 1 s, so a frozen process is noticed within about a second.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import queue
+import socket
+import threading
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any
+
+import zenoh
+
+from swarm.net import protocol
+from swarm.net.protocol import Encoder, Envelope, Limits, ProtocolError
+
+log = logging.getLogger(__name__)
+
+LEASE_MS = 1000
+
+
+def free_port(host: str = "127.0.0.1") -> int:
+    """A TCP port that was free a moment ago (bind to 0, read it, close)."""
+    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
+        s.bind((host, 0))
+        return int(s.getsockname()[1])
+
+
+def loopback(port: int) -> str:
+    return f"tcp/127.0.0.1:{port}"
+
+
+def session_config(mode: str, listen: list[str] | None = None, connect: list[str] | None = None,
+                   connect_timeout_ms: int = 10_000) -> zenoh.Config:
+    if mode not in ("router", "client", "peer"):
+        raise ValueError(f"zenoh mode {mode!r}")
+    conf = {
+        "mode": mode,
+        "listen": {"endpoints": list(listen or [])},
+        "connect": {"endpoints": list(connect or []), "timeout_ms": connect_timeout_ms},
+        "scouting": {"multicast": {"enabled": False}, "gossip": {"enabled": False}},
+        "transport": {"link": {"tx": {"lease": LEASE_MS, "keep_alive": 4}},
+                      "shared_memory": {"enabled": False}},
+    }
+    return zenoh.Config.from_json5(json.dumps(conf))
+
+
+def open_session(mode: str, listen: list[str] | None = None, connect: list[str] | None = None) -> zenoh.Session:
+    return zenoh.open(session_config(mode, listen, connect))
+
+
+@dataclass
+class Inbound:
+    """One received, validated message (or a liveliness change when ``alive`` is not None)."""
+
+    key: str
+    env: Envelope | None
+    alive: bool | None = None
+    received_ns: int = 0
+
+
+class DropLog:
+    """Counts dropped messages and logs at most once per sender every ``interval`` seconds."""
+
+    def __init__(self, name: str, interval: float = 30.0) -> None:
+        self.name, self.interval = name, interval
+        self.counts: dict[str, int] = {}
+        self._last: dict[str, float] = {}
+        self._lock = threading.Lock()
+
+    def drop(self, key: str, payload: bytes, error: ProtocolError) -> None:
+        sender = _sender_hint(payload) or key
+        with self._lock:
+            self.counts[sender] = self.counts.get(sender, 0) + 1
+            now = time.monotonic()
+            if now - self._last.get(sender, -1e9) >= self.interval:
+                self._last[sender] = now
+                log.warning("%s: dropped a message on %s from %s: %s (%d dropped from it so far)",
+                            self.name, key, sender, error, self.counts[sender])
+
+    @property
+    def total(self) -> int:
+        return sum(self.counts.values())
+
+
+def _sender_hint(payload: bytes) -> str | None:
+    try:
+        env = protocol.unpack_envelope(payload)
+        s = env.get("sender")
+        return s[:40] if isinstance(s, str) else None
+    except ProtocolError:
+        return None
+
+
+class Bus:
+    """A session plus the run's encoder: publish messages, receive validated ones on a queue.
+
+    Zenoh runs callbacks on its own threads; they only validate and enqueue, so the process's
+    logic stays in one thread and needs no locks.
+    """
+
+    def __init__(self, session: zenoh.Session, run: str, sender: str, limits: Limits = Limits(),
+                 secret: bytes | None = None) -> None:
+        self.session, self.run, self.sender = session, run, sender
+        self.limits = limits
+        self.secret = secret
+        self.encoder = Encoder(run, sender, secret)
+        # Queries and replies are not published samples (a recorder never sees them): they count
+        # on their own, so the published sequence has no holes and gaps mean lost messages.
+        self.rpc_encoder = Encoder(run, sender, secret)
+        self.inbox: "queue.Queue[Inbound]" = queue.Queue()
+        self.drops = DropLog(sender)
+        self._handles: list[Any] = []
+        self._publishers: dict[str, Any] = {}
+        self._closed = False
+
+    def publish(self, key: str, msg: Any) -> bytes:
+        payload = self.encoder.encode(msg)
+        pub = self._publishers.get(key)
+        if pub is None:
+            pub = self.session.declare_publisher(key, congestion_control=zenoh.CongestionControl.BLOCK,
+                                                 reliability=zenoh.Reliability.RELIABLE)
+            self._publishers[key] = pub
+        try:
+            pub.put(payload)
+        except zenoh.ZError as e:  # closing
+            if not self._closed:
+                raise
+            log.debug("put after close dropped: %s", e)
+        return payload
+
+    def subscribe(self, key: str, expect: type | tuple[type, ...] | None = None,
+                  on: Callable[[Inbound], None] | None = None) -> None:
+        """Validated samples on ``key`` go to the inbox (or to ``on``); invalid ones are dropped."""
+        sink = on or self.inbox.put
+
+        def callback(sample: zenoh.Sample) -> None:
+            k = str(sample.key_expr)
+            payload = sample.payload.to_bytes()
+            try:
+                env = protocol.decode(payload, self.run, k, self.limits, expect, self.secret)
+            except ProtocolError as e:
+                self.drops.drop(k, payload, e)
+                return
+            sink(Inbound(k, env, received_ns=time.time_ns()))
+
+        self._handles.append(self.session.declare_subscriber(key, callback))
+
+    def watch_liveliness(self, key: str, on: Callable[[Inbound], None] | None = None) -> None:
+        sink = on or self.inbox.put
+
+        def callback(sample: zenoh.Sample) -> None:
+            sink(Inbound(str(sample.key_expr), None, sample.kind == zenoh.SampleKind.PUT, time.time_ns()))
+
+        self._handles.append(self.session.liveliness().declare_subscriber(key, callback, history=True))
+
+    def declare_alive(self, role: str) -> None:
+        self._handles.append(self.session.liveliness().declare_token(protocol.key_alive(self.run, role)))
+
+    def serve(self, key: str, handler: Callable[[zenoh.Query], None]) -> None:
+        self._handles.append(self.session.declare_queryable(key, handler))
+
+    def reply(self, query: zenoh.Query, msg: Any) -> None:
+        try:
+            query.reply(query.key_expr, self.rpc_encoder.encode(msg))
+        except zenoh.ZError as e:
+            log.debug("reply failed: %s", e)
+
+    def query(self, key: str, msg: Any | None, expect: type, timeout: float = 2.0) -> Envelope | None:
+        """One validated reply to a get, or None (no queryable yet, or only invalid replies)."""
+        payload = self.rpc_encoder.encode(msg) if msg is not None else None
+        for rep in self.session.get(key, payload=payload, timeout=timeout):
+            if rep.ok is None:
+                continue
+            data = rep.ok.payload.to_bytes()
+            try:
+                return protocol.decode(data, self.run, str(rep.ok.key_expr), self.limits, expect, self.secret)
+            except ProtocolError as e:
+                self.drops.drop(key, data, e)
+        return None
+
+    def close(self) -> None:
+        self._closed = True
+        for h in reversed(self._handles):
+            try:
+                h.undeclare()
+            except Exception:  # already gone with the session
+                pass
+        self._handles.clear()
+        try:
+            self.session.close()
+        except Exception as e:
+            log.debug("session close: %s", e)

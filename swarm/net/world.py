@@ -1,0 +1,347 @@
+"""`swarm world`: the world process owns the ground truth and drives the steps.
+
+It serves the run config, sensing, missed observations and the shared state; collects the moves
+of the robots that are present; arbitrates (world.model.World); and publishes the next step
+event. At the end it publishes the run result. It never decides anything for a robot.
+
+Faults. A robot is *present* while its liveliness token is up. One that disappears (killed,
+frozen past its lease) is counted out from the next step: its body keeps its cell, its path
+stays put. One that comes back (resumed, restarted) is counted in again and resynchronises
+from the world's copy of the shared belief -- the world applies every observation itself, so
+its copy is exactly the robots'. A robot that never comes back ends its path with ``died_at``.
+A present robot whose move misses the step deadline stays where it is for that step. With
+``snapshot`` the world writes its state after every step's sensing; a restarted world resumes
+from it (``resume``) and re-announces that step.
+"""
+
+from __future__ import annotations
+
+import logging
+import os
+import queue
+import threading
+import time
+from pathlib import Path
+
+import msgpack
+import numpy as np
+import zenoh
+
+from swarm.net import protocol as P
+from swarm.core.belief import Belief
+from swarm.core.geometry import heading_of
+from swarm.planners.base import PlannerConfig, config_to_dict
+from swarm.core.result import RunResult
+from world.scenario import Scenario
+from swarm.net.transport import Bus, open_session
+from world.model import World
+
+log = logging.getLogger(__name__)
+
+RESUME_SETTLE_S = 0.5  # a resumed world first hears which robots are still there
+
+
+class WorldError(RuntimeError):
+    pass
+
+
+class WorldProcess:
+    def __init__(self, bus: Bus, scenario: Scenario, algorithm: str, config: PlannerConfig,
+                 deadline_s: float = 30.0, start_timeout_s: float = 60.0, snapshot: str | None = None) -> None:
+        self.bus, self.scenario, self.algorithm = bus, scenario, algorithm
+        self.deadline_s, self.start_timeout_s = deadline_s, start_timeout_s
+        self.snapshot = Path(snapshot) if snapshot else None
+        grid = scenario.grid
+        self.world = World(grid.obstacles, scenario.targets, scenario.starts)
+        self.n = scenario.robots
+        self.shape = grid.obstacles.shape
+        self.config = config
+        bus.limits = P.Limits(self.shape, self.n, scenario.steps)
+        self.config_msg = P.RunConfig(grid.source, grid.height, grid.width, self.n, scenario.steps, scenario.seed,
+                                      algorithm, [(int(r), int(c)) for r, c in scenario.starts],
+                                      config_to_dict(config), deadline_s)
+        self.step = 0
+        self.observations: dict[int, P.ObservationMsg] = {}
+        self.state_msg: P.StateMsg | None = None
+        self._lock = threading.Lock()  # queries arrive on zenoh threads
+        self._served: set[tuple[int, int]] = set()  # (step, robot; -1: the state) of replies served on request
+        self._to_serve: list[tuple[str, P.ObservationMsg | P.StateMsg]] = []  # ... not yet published (key, message)
+        self.present: set[int] = set()  # robots whose liveliness token is up
+        self.roles: set[str] = set()
+        self.belief = Belief.empty(self.shape, config.bin)
+        self.paths = [[(int(r), int(c))] for r, c in scenario.starts]
+        self.absent_since: dict[int, int] = {}
+        self.coverage: list[float] = []
+        self.timing: list[dict[str, float]] = []
+
+    # -- queryables (zenoh threads) ----------------------------------------------------------
+    def on_config(self, query: zenoh.Query) -> None:
+        self.bus.reply(query, self.config_msg)
+
+    def request(self, query: zenoh.Query) -> P.Envelope | None:
+        payload = query.payload.to_bytes() if query.payload is not None else b""
+        try:
+            return P.decode(payload, self.bus.run, None, self.bus.limits, P.SenseRequest, self.bus.secret)
+        except P.ProtocolError as e:
+            self.bus.drops.drop(str(query.key_expr), payload, e)
+            return None
+
+    def on_sense(self, query: zenoh.Query) -> None:
+        """A robot's own window (only its own: the sender must be that robot)."""
+        env = self.request(query)
+        if env is None:
+            return
+        req = env.msg
+        if str(query.key_expr) != P.key_sense(self.bus.run, req.robot) or env.sender != P.role_of_robot(req.robot):
+            self.bus.drops.drop(str(query.key_expr), b"", P.ProtocolError("sense query for another robot"))
+            return
+        self.reply_obs(query, req.robot)
+
+    def on_obs(self, query: zenoh.Query) -> None:
+        """Any robot may fetch a peer's observation of the current step that it missed. A reply
+        is not a published sample (a recorder never sees it), so it is also published, once."""
+        env = self.request(query)
+        if env is not None and P.robot_of_role(env.sender) is not None:
+            obs = self.reply_obs(query, env.msg.robot)
+            if obs is not None:
+                self.serve_once((obs.step, obs.robot), P.key_obs_served(self.bus.run, obs.robot), obs)
+
+    def serve_once(self, what: tuple[int, int], key: str, msg: P.ObservationMsg | P.StateMsg) -> None:
+        """Queue a served reply for publishing, the first time it is served (zenoh threads)."""
+        with self._lock:
+            if what not in self._served:
+                self._served.add(what)
+                self._to_serve.append((key, msg))
+
+    def reply_obs(self, query: zenoh.Query, robot: int) -> P.ObservationMsg | None:
+        with self._lock:
+            obs = self.observations.get(robot)
+        if obs is not None:
+            self.bus.reply(query, obs)
+        return obs
+
+    def publish_served(self) -> None:
+        """Publish the replies served since the last call (main thread: the bus's encoder is not
+        shared with zenoh's threads)."""
+        with self._lock:
+            pending, self._to_serve = self._to_serve, []
+        for key, msg in pending:
+            self.bus.publish(key, msg)
+
+    def on_state(self, query: zenoh.Query) -> None:
+        env = self.request(query)
+        if env is None or P.robot_of_role(env.sender) is None:
+            return
+        with self._lock:
+            st = self.state_msg
+        if st is not None:
+            self.bus.reply(query, st)
+            self.serve_once((st.step, -1), P.key_state_served(self.bus.run), st)
+
+    # -- the steps -----------------------------------------------------------------------------
+    def sense_all(self, record: bool = True) -> None:
+        """Sense for every present robot; the world's own belief takes the same observations."""
+        self.world.alive[:] = [i in self.present for i in range(self.n)]
+        obs = {}
+        for o in self.world.sense_all(self.step):
+            r0, r1 = max(o.cell[0] - 1, 0), min(o.cell[0] + 2, self.shape[0])
+            c0, c1 = max(o.cell[1] - 1, 0), min(o.cell[1] + 2, self.shape[1])
+            obs[o.robot] = P.ObservationMsg(o.robot, o.step, o.cell, (r0, r1, c0, c1),
+                                            [bool(x) for x in o.obstacles.ravel()], list(o.targets))
+            if record:
+                self.belief.apply(o)
+        if record:
+            self.belief.update_bin()
+            self.coverage.append(self.world.coverage())
+        state = P.StateMsg(self.step, P.pack_bool_grid(self.belief.searched), P.pack_bool_grid(self.belief.obstacle),
+                           P.pack_float_grid(self.belief.Q), self.headings())
+        with self._lock:
+            self.observations, self.state_msg = obs, state
+            # a reply is served for the step it was read at, at most a step late: older marks go
+            self._served = {w for w in self._served if w[0] >= self.step - 1}
+
+    def headings(self) -> list[int]:
+        out = []
+        for path in self.paths:
+            h = -1
+            for a, b in zip(path[:-1], path[1:]):
+                d = heading_of((b[0] - a[0], b[1] - a[1]))
+                h = h if d is None else d
+            out.append(h)
+        return out
+
+    def publish_step(self, final: bool, refused: list[tuple[int, str]]) -> None:
+        self.bus.publish(P.key_step(self.bus.run), P.StepMsg(
+            self.step, [(int(r), int(c)) for r, c in self.world.positions], [bool(a) for a in self.world.alive],
+            self.coverage[-1], final, refused))
+
+    def note_liveliness(self, key: str, alive: bool) -> None:
+        role = key.rsplit("/", 1)[-1]
+        (self.roles.add if alive else self.roles.discard)(role)
+        robot = P.robot_of_role(role)
+        if robot is None or not 0 <= robot < self.n:
+            return
+        if alive and robot not in self.present:
+            self.present.add(robot)
+            if robot in self.absent_since:
+                log.warning("robot %d is back at step %d", robot, self.step)
+                del self.absent_since[robot]
+        elif not alive and robot in self.present:
+            self.present.discard(robot)
+            self.absent_since.setdefault(robot, self.step)
+            log.warning("robot %d is gone at step %d", robot, self.step)
+
+    def drain(self, timeout: float) -> P.MoveMsg | None:
+        """Handle one inbox item: liveliness changes are noted, moves are returned."""
+        self.publish_served()
+        try:
+            item = self.bus.inbox.get(timeout=timeout)
+        except queue.Empty:
+            return None
+        if item.alive is not None:
+            self.note_liveliness(item.key, item.alive)
+            return None
+        msg = item.env.msg if item.env else None
+        return msg if isinstance(msg, P.MoveMsg) else None
+
+    def wait_for_robots(self) -> None:
+        deadline = time.monotonic() + self.start_timeout_s
+        while len(self.present) < self.n:
+            left = deadline - time.monotonic()
+            if left <= 0:
+                missing = sorted(set(range(self.n)) - self.present)
+                raise WorldError(f"robots did not join within {self.start_timeout_s:.0f} s: "
+                                 + ", ".join(P.role_of_robot(i) for i in missing))
+            self.drain(min(left, 0.5))
+
+    def collect_moves(self) -> dict[int, P.MoveMsg]:
+        """Moves of the robots counted in this step, until all are in or the deadline passes."""
+        moves: dict[int, P.MoveMsg] = {}
+        counted = {i for i in range(self.n) if self.world.alive[i]}
+        deadline = time.monotonic() + self.deadline_s
+        while not counted & self.present <= set(moves):
+            left = deadline - time.monotonic()
+            if left <= 0:
+                late = sorted(counted & self.present - set(moves))
+                log.warning("step %d: no move from robots %s within %.2f s: they stay", self.step, late, self.deadline_s)
+                break
+            m = self.drain(min(left, 0.05))
+            if m is not None and m.step == self.step and m.robot in counted:
+                moves[m.robot] = m
+        return {i: m for i, m in moves.items() if i in self.present}
+
+    def result(self) -> RunResult:
+        grid = self.scenario.grid
+        died = {i: k for i, k in self.absent_since.items()}
+        paths = [p[: died[i] + 1] if i in died else p for i, p in enumerate(self.paths)]
+        return RunResult(grid.source, grid.height, grid.width, self.algorithm, self.scenario.seed, self.scenario.steps,
+                         paths, [(int(r), int(c)) for r, c in self.scenario.targets], int(self.world.found.sum()),
+                         self.coverage, died)
+
+    # -- snapshots -----------------------------------------------------------------------------
+    def save(self) -> None:
+        if self.snapshot is None:
+            return
+        doc = {"step": self.step, "positions": self.world.positions.tolist(), "paths": self.paths,
+               "coverage": self.coverage, "searched": P.pack_bool_grid(self.world.searched),
+               "found": self.world.found.tolist(), "absent_since": {str(k): v for k, v in self.absent_since.items()},
+               "timing": self.timing, "q": P.pack_float_grid(self.belief.Q),
+               "known": P.pack_bool_grid(self.belief.searched), "known_obstacle": P.pack_bool_grid(self.belief.obstacle)}
+        tmp = self.snapshot.with_suffix(".tmp")
+        tmp.write_bytes(msgpack.packb(doc, use_bin_type=True))
+        os.replace(tmp, self.snapshot)
+
+    def load(self) -> bool:
+        if self.snapshot is None or not self.snapshot.exists():
+            return False
+        doc = msgpack.unpackb(self.snapshot.read_bytes(), raw=False, strict_map_key=False)
+        self.step = int(doc["step"])
+        self.world.positions[:] = np.array(doc["positions"], dtype=np.int64)
+        self.paths = [[tuple(c) for c in p] for p in doc["paths"]]
+        self.coverage = list(doc["coverage"])
+        self.world.searched[:] = P.unpack_bool_grid(doc["searched"], self.shape)
+        self.world.found[:] = np.array(doc["found"], bool)
+        self.absent_since = {int(k): int(v) for k, v in doc["absent_since"].items()}
+        self.timing = list(doc["timing"])
+        self.belief = Belief(P.unpack_bool_grid(doc["known"], self.shape),
+                             P.unpack_bool_grid(doc["known_obstacle"], self.shape),
+                             P.unpack_float_grid(doc["q"], self.shape, -self.config.bin.D, self.config.bin.B),
+                             self.config.bin)
+        log.warning("world resumed at step %d from %s", self.step, self.snapshot)
+        return True
+
+    # -- the run -------------------------------------------------------------------------------
+    def run(self, resume: bool = False) -> RunResult:
+        run = self.bus.run
+        self.bus.watch_liveliness(P.key_alive_all(run))
+        self.bus.subscribe(P.key_move(run), P.MoveMsg)
+        self.bus.serve(P.key_config(run), self.on_config)
+        self.bus.serve(P.key_sense(run, "*"), self.on_sense)
+        self.bus.serve(P.key_obs_query(run), self.on_obs)
+        self.bus.serve(P.key_state(run), self.on_state)
+        self.bus.declare_alive("world")
+        resumed = resume and self.load()
+        if resumed:
+            settle = time.monotonic() + RESUME_SETTLE_S
+            while time.monotonic() < settle:
+                self.drain(0.05)
+            for i in range(self.n):  # who is there now decides; the snapshot knows since when not
+                if i in self.present:
+                    self.absent_since.pop(i, None)
+                else:
+                    self.absent_since.setdefault(i, self.step)
+            self.sense_all(record=False)  # re-announce the step it was at
+        else:
+            self.wait_for_robots()
+            self.sense_all()
+            self.save()
+        refused: list[tuple[int, str]] = []
+        while True:
+            final = self.step >= self.scenario.steps
+            t_step = time.perf_counter()
+            self.publish_step(final, refused)
+            if final:
+                break
+            moves = self.collect_moves()
+            t_moves = time.perf_counter()
+            arb = self.world.arbitrate({i: m.cell for i, m in moves.items()})
+            refused = arb.refused
+            for rid, reason in refused:
+                log.warning("step %d: refused the move of robot %d (%s)", self.step, rid, reason)
+            for i in range(self.n):
+                self.paths[i].append((int(arb.positions[i][0]), int(arb.positions[i][1])))
+            self.step += 1
+            self.sense_all()
+            self.timing.append(step_timing(moves, t_step, t_moves, time.perf_counter()))
+            self.save()
+        result = self.result()
+        self.bus.publish(P.key_done(run), P.DoneMsg(result.to_json(), timing=self.timing))
+        return result
+
+
+def step_timing(moves: dict[int, P.MoveMsg], t_step: float, t_moves: float, t_end: float) -> dict[str, float]:
+    """One step's latency split: the slowest robot per phase, the chain, the world's move."""
+    out = {k: max((m.timing.get(k, 0.0) for m in moves.values()), default=0.0) for k in P.MoveMsg.TIMING_KEYS}
+    out["step_ms"] = (t_end - t_step) * 1e3
+    out["move_ms"] = (t_end - t_moves) * 1e3
+    # The decision chain: from the first decision to the last move, i.e. what remains.
+    out["chain_ms"] = max(out["step_ms"] - out["move_ms"] - out["sense"] - out["exchange"], 0.0)
+    return out
+
+
+def main(connect: list[str], run: str, scenario: Scenario, algorithm: str, config: PlannerConfig,
+         deadline_s: float = 30.0, start_timeout_s: float = 60.0, snapshot: str | None = None,
+         resume: bool = False) -> int:
+    bus = Bus(open_session("client", connect=connect), run, "world", secret=P.secret_from_env())
+    try:
+        WorldProcess(bus, scenario, algorithm, config, deadline_s, start_timeout_s, snapshot).run(resume)
+        code = 0
+    except WorldError as e:
+        log.error("%s", e)
+        bus.publish(P.key_done(run), P.DoneMsg({}, ok=False, reason=str(e)))
+        code = 1
+    try:
+        time.sleep(0.2)  # let the last message leave before the session closes
+    finally:
+        bus.close()
+    return code

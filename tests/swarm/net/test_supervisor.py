@@ -1,0 +1,101 @@
+"""The real swarm: processes over Zenoh on loopback must reproduce `swarm sim` exactly."""
+
+import signal
+import time
+
+import pytest
+
+from swarm.planners import ALGORITHMS, planner_class
+from swarm.net.transport import free_port
+from tests.conftest import processes_with, wait_gone
+
+DISTRIBUTED = [a for a in ALGORITHMS if planner_class(a).distributed]
+
+
+@pytest.mark.parametrize("algorithm,robots,size", [(a, n, s) for a, n, s in zip(
+    DISTRIBUTED, [8, 3, 5, 4, 8, 2, 6], ["20x20", "30x20", "20x20", "24x24", "20x20", "20x20", "20x20"])])
+def test_launch_reproduces_sim(swarm_runner, algorithm, robots, size):
+    args = ["--map", f"random:{size}:seed=4", "--robots", str(robots), "--seed", "3", "--steps", "25",
+            "--algorithm", algorithm]
+    code, out, err, doc = swarm_runner.launch(*args, "--deadline", "5")  # no going around slow peers on a busy CI
+    assert code == 0, err[-2000:]
+    assert "coverage" in out
+    ref = swarm_runner.sim(*args)
+    assert doc["robots"] == ref["robots"]
+    assert doc["coverage"] == ref["coverage"] and doc["targets_found"] == ref["targets_found"]
+    assert doc == ref
+
+
+def test_planner_knobs_reach_the_robots(swarm_runner):
+    """``--set`` travels to the world and the robots: the swarm runs the changed planner, as sim does."""
+    args = ["--map", "random:20x20:seed=3", "--robots", "4", "--seed", "0", "--steps", "30",
+            "--algorithm", "frontier"]
+    code, _, err, doc = swarm_runner.launch(*args, "--set", "frontier.beta=2.0", "--deadline", "5")
+    assert code == 0, err[-2000:]
+    assert doc == swarm_runner.sim(*args, "--set", "frontier.beta=2.0")
+    assert doc["robots"] != swarm_runner.sim(*args)["robots"]  # the knob changes the paths
+
+
+def test_default_scenario_launch_equals_sim(swarm_runner):
+    code, _, err, doc = swarm_runner.launch("--deadline", "5")
+    assert code == 0, err[-2000:]
+    assert doc == swarm_runner.sim()
+
+
+def test_external_robots_join_over_tcp(swarm_runner):
+    port = free_port()
+    ep = f"tcp/127.0.0.1:{port}"
+    args = ["--map", "random:20x20:seed=8", "--robots", "3", "--steps", "15", "--seed", "2"]
+    out = swarm_runner.tmp / "ext.json"
+    import os
+
+    env = {**os.environ, "BINSWARM_SECRET": "00112233445566778899aabbccddeeff"}  # shared out of band
+    sup = swarm_runner.start("launch", "--run", swarm_runner.run_id, "--quiet", "--listen", ep,
+                             "--external-robots", "--json", str(out), "--deadline", "5", *args, env=env)
+    robots = [swarm_runner.start("robot", "--connect", ep, "--run", swarm_runner.run_id, "--id", str(k), env=env)
+              for k in range(3)]
+    stdout, stderr = sup.communicate(timeout=60)
+    assert sup.returncode == 0, stderr[-2000:]
+    for r in robots:
+        assert r.wait(timeout=10) == 0
+    import json
+
+    assert json.loads(out.read_text()) == swarm_runner.sim(*args)
+
+
+def test_sigterm_stops_everything_quickly(swarm_runner):
+    sup = swarm_runner.start("launch", "--run", swarm_runner.run_id, "--quiet", "--no-files",
+                             "--map", "random:40x40:seed=1", "--robots", "6", "--steps", "100000")
+    deadline = time.monotonic() + 30
+    while len(processes_with(swarm_runner.run_id)) < 8 and time.monotonic() < deadline:
+        time.sleep(0.1)
+    time.sleep(1.0)  # running steps now
+    assert sup.poll() is None
+    t0 = time.monotonic()
+    sup.send_signal(signal.SIGTERM)
+    sup.wait(timeout=10)
+    left = wait_gone(swarm_runner.run_id, 10)
+    elapsed = time.monotonic() - t0
+    assert not left
+    assert sup.returncode != 0
+    # The supervisor promises 2 s; allow slack for a loaded CI machine.
+    assert elapsed < 6, f"stopping took {elapsed:.1f} s"
+
+
+def test_launch_bad_input_is_one_line(swarm_runner):
+    code, _, err, _ = swarm_runner.launch("--robots", "0")
+    assert code == 2 and len(err.strip().splitlines()) == 1
+    code, _, err, _ = swarm_runner.launch("--external-robots")
+    assert code == 2 and "--listen" in err
+
+
+def test_the_default_deadline_is_the_planners():
+    """binswarm's re-planning decisions take longer than a step of the others: its default deadline
+    is longer, so that a fault-free run never goes around a robot that is still thinking."""
+    from world.scenario import build_scenario
+    from swarm.net.supervisor import Supervisor
+
+    scenario = build_scenario("random:12x12:seed=1", robots=2, steps=5, seed=0)
+    assert Supervisor(scenario, "proposed", []).deadline_s == 1.0
+    assert Supervisor(scenario, "binswarm", []).deadline_s == planner_class("binswarm").step_deadline_s > 1.0
+    assert Supervisor(scenario, "binswarm", [], deadline_s=3.0).deadline_s == 3.0

@@ -1,0 +1,1 @@
+"""`swarm bench`: the paper's tables and the project's measurements, one module per mode."""

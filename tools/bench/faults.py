@@ -1,0 +1,91 @@
+"""`swarm bench --faults`: what each fault costs a real swarm, in time and coverage.
+
+Every fault of `swarm launch --fault` runs once on the same scenario as a clean run; the table
+gives the wall time of the whole run (start-up included) and the final coverage, each against
+the clean run, plus what the supervisor reported and whether the run's recording re-runs with
+the core (`swarm replay --verify`: every decision, or how many mismatch).
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import time
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+from swarm.net.faults import parse_fault
+from swarm.planners.base import PlannerConfig
+from world.scenario import build_scenario
+from swarm.net.supervisor import Supervisor, new_run_id, run_metadata
+
+DEFAULT_FAULTS = ("kill:robot1@40", "stop:robot2@40:1.5s", "restart:robot0@40", "kill:world@40",
+                  "kill:recorder@40", "garbage:all@1", "drop:vbin:0.3", "delay:vbin:100")
+
+
+@dataclass
+class FaultRow:
+    fault: str
+    seconds: float
+    coverage: float
+    extra_s: float
+    coverage_delta: float
+    same_paths: bool
+    died: list[int]
+    events: int
+    verified: str  # `swarm replay --verify` of the run's recording: "all N" decisions, or "M mismatches in N"
+
+
+def one_run(scenario, algorithm: str, params: list[str], config: PlannerConfig, faults, record: Path,
+            deadline: float | None):
+    run_id = new_run_id()
+    sup = Supervisor(scenario, algorithm, params, run_id=run_id, faults=faults, record=str(record), deadline_s=deadline,
+                     record_meta=run_metadata(run_id, scenario, algorithm, config))
+    t0 = time.perf_counter()
+    result = sup.run()
+    return result, time.perf_counter() - t0, sup.events
+
+
+def verified(record: Path) -> str:
+    """The recording re-run with the core, in a few words."""
+    from tools.recording import read_recording
+    from tools.replay import verify
+
+    v = verify(read_recording(record))
+    text = f"all {v.decisions}" if v.ok else f"{len(v.mismatches)} mismatches in {v.decisions}"
+    return text if v.unverified_tail is None else f"{text}, to step {v.unverified_tail} (cut there)"
+
+
+def run_fault_bench(specs: tuple[str, ...], map_spec: str, robots: int, steps: int, algorithm: str, out: Path,
+                    params: list[str], config: PlannerConfig, deadline: float | None = None) -> list[FaultRow]:
+    out.mkdir(parents=True, exist_ok=True)
+    scenario = build_scenario(map_spec, robots=robots, steps=steps, seed=3)
+    faults = [parse_fault(s, robots) for s in specs]
+    clean, clean_s, _ = one_run(scenario, algorithm, params, config, [], out / "clean.mcap", deadline)
+    rows = [FaultRow("none", clean_s, clean.coverage[-1], 0.0, 0.0, True, [], 0, verified(out / "clean.mcap"))]
+    print(format_row(rows[0]), flush=True)
+    for spec, fault in zip(specs, faults):
+        name = spec.replace(":", "_").replace("@", "_").replace("/", "_")
+        result, secs, events = one_run(scenario, algorithm, params, config, [fault], out / f"{name}.mcap", deadline)
+        rows.append(FaultRow(spec, secs, result.coverage[-1], secs - clean_s, result.coverage[-1] - clean.coverage[-1],
+                             result.paths == clean.paths, sorted(result.died_at), len(events),
+                             verified(out / f"{name}.mcap")))
+        print(format_row(rows[-1]), flush=True)
+    with open(out / "faults.csv", "w", newline="") as f:
+        w = csv.DictWriter(f, fieldnames=list(asdict(rows[0])))
+        w.writeheader()
+        for r in rows:
+            w.writerow(asdict(r))
+    (out / "faults.json").write_text(json.dumps({"map": map_spec, "robots": robots, "steps": steps,
+                                                 "algorithm": algorithm, "rows": [asdict(r) for r in rows]}, indent=1))
+    return rows
+
+
+HEADER = (f"{'fault':<22} {'run s':>6} {'extra s':>8} {'coverage %':>10} {'delta pts':>9}  same paths  "
+          f"{'died':<6}  recording verifies")
+
+
+def format_row(r: FaultRow) -> str:
+    return (f"{r.fault:<22} {r.seconds:>6.2f} {r.extra_s:>+8.2f} {100 * r.coverage:>10.2f} "
+            f"{100 * r.coverage_delta:>+9.2f}  {'yes' if r.same_paths else 'no':<10}  {str(r.died or '-'):<6}  "
+            f"{r.verified}")

@@ -2,7 +2,8 @@
 
 The loop is the one the distributed swarm runs, step for step: sense -> share -> BIN update ->
 ordered decisions with the token -> arbitrated move. Every robot has its own belief here too, so
-the simulator is the reference that every `swarm launch` run is compared against.
+the simulator is the reference that every `swarm launch` run is compared against. An
+:class:`Observer` may watch the loop (the timing bench times it that way: the loop keeps no clocks).
 """
 
 from __future__ import annotations
@@ -50,6 +51,36 @@ class SimOutput:
     records: list[StepRecord]
 
 
+#: The parts of a run an :class:`Observer` is told about, each with a start and an end.
+SETUP = "setup"  # handing the ground truth to the planner, before the first step
+DECISIONS = "decisions"  # one step's decision chain: the order, then every robot's turn
+TURN = "turn"  # one robot's turn: legality and its planner's decision (the first also begin_step)
+UPDATE = "update"  # sharing one step's observations and the BIN update
+
+
+class Observer:
+    """Watches :func:`simulate`'s loop; every hook does nothing here, a subclass overrides some.
+
+    ``start``/``end`` bracket each part of the run (SETUP, DECISIONS, TURN, UPDATE) with its step
+    (for UPDATE: the step whose observations are shared, 0 for the first sensing; ``robot`` only
+    for TURN); :meth:`stop` may end a run early. Hooks must not change the run.
+    """
+
+    def start(self, part: str, step: int, robot: int | None = None) -> None:
+        """``part`` of ``step`` begins."""
+
+    def end(self, part: str, step: int, robot: int | None = None) -> None:
+        """``part`` of ``step`` is over."""
+
+    def stop(self, steps: int, coverage: float) -> bool:
+        """Asked before each step with the steps done and the coverage so far: True ends the run
+        there (the result's paths and coverage end at that step)."""
+        return False
+
+
+NO_OBSERVER = Observer()
+
+
 def share(robots: Iterable[RobotState], observations: list[Observation]) -> None:
     """Every robot's copy receives every robot's observations, then updates its BIN.
 
@@ -63,15 +94,17 @@ def share(robots: Iterable[RobotState], observations: list[Observation]) -> None
 
 
 def decide_step(planner: Planner, robots: list[RobotState], positions: np.ndarray, step: int,
-                seed: int, alive: np.ndarray | None = None,
-                budget: int | None = None) -> tuple[Token, dict[int, tuple[int, int]]]:
+                seed: int, alive: np.ndarray | None = None, budget: int | None = None,
+                observer: Observer = NO_OBSERVER) -> tuple[Token, dict[int, tuple[int, int]]]:
     """Algorithm 4 for one step: the order, then each robot's turn with the token."""
     order = decision_order(positions, seed, step, alive)
     token = Token(step, order)
     for rid in order:
         state = robots[rid]
         ctx = DecisionContext(rid, step, seed, positions, state.belief, state.heading, state.memory, budget)
+        observer.start(TURN, step, rid)
         decision = take_turn(planner, ctx, token)
+        observer.end(TURN, step, rid)
         state.planned = decision.path
     return token, dict(token.decided)
 
@@ -79,21 +112,27 @@ def decide_step(planner: Planner, robots: list[RobotState], positions: np.ndarra
 def bind_ground_truth(planner: Planner, scenario: Scenario) -> None:
     """Hand the ground truth to a planner that asks for it, once, before the first step.
 
-    A planner that may read the true map (the known-map ``oracle``, ``distributed = False``)
-    defines ``bind_ground_truth(scenario)``; every other planner sees only its belief. The
-    distributed swarm never calls this (`swarm launch` refuses non-distributed planners).
+    A planner that reads the true map (``reads_ground_truth``, e.g. the known-map ``oracle``;
+    ``distributed = False``) gets the obstacle grid, the starts, the seed and the step budget
+    through :meth:`Planner.bind_ground_truth`; for every other planner that is a no-op and it sees
+    only its belief. The distributed swarm never calls this (`swarm launch` refuses
+    non-distributed planners).
     """
-    bind = getattr(planner, "bind_ground_truth", None)
-    if bind is not None:
-        bind(scenario)
+    planner.bind_ground_truth(np.asarray(scenario.grid.obstacles, bool), np.asarray(scenario.starts, np.int64),
+                              int(scenario.seed), int(scenario.steps))
 
 
 def simulate(scenario: Scenario, algorithm: str = "proposed", config: PlannerConfig | None = None,
              snapshot_steps: Iterable[int] = (), on_step: Callable[[int, float], None] | None = None,
-             planner: Planner | None = None, separate_beliefs: bool = False) -> SimOutput:
+             planner: Planner | None = None, separate_beliefs: bool = False,
+             observer: Observer = NO_OBSERVER) -> SimOutput:
+    """Run ``scenario`` in lockstep; ``planner`` overrides the one ``algorithm`` names, and
+    ``observer`` watches the loop (see :class:`Observer`)."""
     config = config or PlannerConfig()
     planner = planner or make_planner(algorithm, config)
+    observer.start(SETUP, 0)
     bind_ground_truth(planner, scenario)
+    observer.end(SETUP, 0)
     grid = scenario.grid
     world = World(grid.obstacles, scenario.targets, scenario.starts)
     n = len(scenario.starts)
@@ -106,13 +145,21 @@ def simulate(scenario: Scenario, algorithm: str = "proposed", config: PlannerCon
     wanted = set(snapshot_steps)
     snapshots: dict[int, np.ndarray] = {}
     records: list[StepRecord] = []
-    share(robots, world.sense_all(0))
+    observations = world.sense_all(0)
+    observer.start(UPDATE, 0)
+    share(robots, observations)
+    observer.end(UPDATE, 0)
     coverage = [world.coverage()]
     if 0 in wanted:
         snapshots[0] = robots[0].belief.Q.copy()
     for step in range(scenario.steps):
+        if observer.stop(step, coverage[-1]):
+            break
         positions = world.positions.copy()
-        token, proposed = decide_step(planner, robots, positions, step, scenario.seed, budget=scenario.steps)
+        observer.start(DECISIONS, step)
+        token, proposed = decide_step(planner, robots, positions, step, scenario.seed, budget=scenario.steps,
+                                      observer=observer)
+        observer.end(DECISIONS, step)
         records.append(StepRecord(step, token.order, {i: robots[i].planned for i in token.order}))
         arb = world.arbitrate(proposed)
         for rid, reason in arb.refused:
@@ -123,7 +170,10 @@ def simulate(scenario: Scenario, algorithm: str = "proposed", config: PlannerCon
             if d is not None:
                 robots[i].heading = d
             paths[i].append((int(arb.positions[i][0]), int(arb.positions[i][1])))
-        share(robots, world.sense_all(step + 1))
+        observations = world.sense_all(step + 1)
+        observer.start(UPDATE, step + 1)
+        share(robots, observations)
+        observer.end(UPDATE, step + 1)
         coverage.append(world.coverage())
         if step + 1 in wanted:
             snapshots[step + 1] = robots[0].belief.Q.copy()

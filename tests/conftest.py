@@ -31,6 +31,21 @@ def processes_with(needle: str) -> list[int]:
     return found
 
 
+def swarm_roles(needle: str) -> dict[int, str]:
+    """PID -> command (robot, world, record, ...) of the `python -m swarm.cli COMMAND` processes
+    whose command line contains ``needle``."""
+    roles = {}
+    for pid in processes_with(needle):
+        try:
+            argv = Path(f"/proc/{pid}/cmdline").read_bytes().decode(errors="replace").split("\0")
+        except OSError:
+            continue
+        if "swarm.cli" in argv:
+            rest = argv[argv.index("swarm.cli") + 1:]
+            roles[pid] = next((a for a in rest if not a.startswith("-")), "?")
+    return roles
+
+
 def wait_gone(needle: str, timeout: float = 5.0) -> list[int]:
     deadline = time.monotonic() + timeout
     while time.monotonic() < deadline:

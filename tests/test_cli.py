@@ -92,3 +92,26 @@ def test_set_reaches_the_planner(tmp_path, capsys):
                      "--no-files", *extra]) == 0
         docs.append(json.loads(out.read_text()))
     assert docs[0]["robots"] != docs[1]["robots"]
+
+
+def test_every_command_has_a_handler():
+    """The dispatch table names a function for every sub-command, and each one resolves."""
+    from swarm.cli import COMMANDS, build_parser, handler
+
+    sub = next(a for a in build_parser()._actions if a.dest == "command")
+    assert set(sub.choices) == set(COMMANDS)
+    for command in COMMANDS:
+        assert callable(handler(command)), command
+
+
+def test_option_errors_of_a_handler_are_usage_errors(monkeypatch, capsys):
+    from swarm import cli
+    from swarm.planners.config import OptionError
+
+    def refuse(args):
+        raise OptionError("--steps: too many")
+
+    monkeypatch.setattr(cli, "handler", lambda command: refuse)
+    assert main(["sim", "--no-files"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert err == ["swarm sim: error: --steps: too many"]

@@ -1,35 +1,36 @@
 """`swarm analyse FILE`: recompute a run's numbers from its MCAP recording alone.
 
-Reads finished and truncated recordings (and continuation segments) through
-:func:`tools.recording.read_recording`, then rebuilds, without trusting any result the run
-wrote:
+Reads finished and truncated recordings (and continuation segments) with
+:func:`tools.recording.read_recording`, files them once in a :class:`tools.recording.RunIndex`
+and rebuilds from that, without trusting any result the run wrote:
 
 * **the paths** from the world's step events: ``StepMsg.positions`` at the start of step k is
   ``path[k]``; the final event (``final=True``) carries the last positions. A robot flagged not
   alive keeps its cell while it is away (frozen, restarting); one still away at the end died
-  after its last alive step (``died_at``). A step event missing from the recording is
-  filled from that step's observations (``ObservationMsg.cell``) or the run result, if recorded;
-  a truncated recording simply has fewer steps;
-* **coverage** with :func:`swarm.core.metrics.coverage_curve` -- float for float the run result's
-  ``coverage`` (the world divides the same integer count by the same H*W) -- and Cov, free
-  coverage, Suc, steps to 95/99/100 % of free coverage, per-robot distance, turns, revisits;
+  after its last alive step (``died_at``). A step event missing from the recording is filled
+  from that step's observations (``ObservationMsg.cell``) or the run result, if recorded; a
+  truncated recording simply has fewer steps;
+* **coverage** with :func:`swarm.core.metrics.coverage_curve` -- float for float the run
+  result's ``coverage`` list (the world divides the same integer count by the same H*W) -- and
+  Cov, free coverage, Suc, steps to 95/99/100 % of free coverage, per-robot distance, turns,
+  revisits;
 * **timing** per step: the robots' own phase split (``MoveMsg.timing``: sense, exchange, token,
   decide, in ms; the slowest robot per phase, as the world reports it) and, from the recorder's
   log times, the time from a step event to the last move of that step and to the next event;
 * **bus accounting**: messages and bytes per key (every record, invalid ones too), how many did
   not validate, and per sender the envelope ``seq`` numbers that are missing (gaps) or repeated
-  (duplicates), from the raw envelope (:func:`swarm.net.protocol.unpack_envelope`), so even
-  invalid-but-ours messages count. Liveliness records carry no envelope and are left out.
+  (duplicates); an invalid envelope that is still the sender's counts in its sequence.
+  Liveliness records carry no envelope and are left out.
 
 Queries and replies count on their own sequence (they are not published samples, so a recorder
-never sees them); the published sequence has no holes, and every gap is a lost message.
-A normal run has 0 gaps and 0 duplicates for every sender. In a run with a secret, "ours" means signed with the
-run's key (recorded in the metadata): forged or unsigned envelopes are counted apart, never
-against a sender.
+never sees them); the published sequence has no holes, and every gap is a lost message. A normal
+run has 0 gaps and 0 duplicates for every sender. In a run with a secret, "ours" means signed
+with the run's key (recorded in the metadata): forged or unsigned envelopes are counted apart,
+never against a sender.
 
-Outputs: a short summary on stdout; ``--json OUT`` (``binswarm.analysis/1``, a superset of SPEC
-§6's ``{"steps", "coverage"}``); ``--plots DIR`` (trajectories, coverage, BIN heatmaps at
-``--at`` steps, per-step latency); ``--compare FILE2`` (a side-by-side table, and with
+Outputs: a short summary on stdout; ``--json OUT`` (``binswarm.analysis/1``: the run result's
+``steps`` and ``coverage`` and much more); ``--plots DIR`` (trajectories, coverage, BIN heatmaps
+at ``--at`` steps, per-step latency); ``--compare FILE2`` (a side-by-side table, and with
 ``--plots`` both coverage curves and both trajectory maps). Every user mistake is one line on
 stderr and exit code 2.
 """
@@ -40,7 +41,8 @@ import argparse
 import json
 import math
 import sys
-from collections import Counter, defaultdict
+from collections import Counter
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -49,13 +51,20 @@ import numpy as np
 
 from swarm.core import metrics as M
 from swarm.net import protocol as P
-from tools.recording import KIND_LIVELINESS, KIND_SAMPLE, Recording, RecordingError, read_recording
+from swarm.net.recording_format import KIND_LIVELINESS, KIND_SAMPLE, MAP_ATTACHMENT
+from swarm.planners.config import config_from_dict
+from swarm.sim import bin_snapshots_from_paths
+from tools.plots import draw_activity, draw_trajectories, pyplot
+from tools.recording import Logged, Recording, RecordingError, RunIndex, read_recording
+from world.maps import GridMap, load_map, reachable_mask
 
 FORMAT = "binswarm.analysis/1"
 EXIT_USAGE = 2
 PHASES = P.MoveMsg.TIMING_KEYS  # sense, exchange, token, decide
 LOG_TIMINGS = ("step_to_last_move_ms", "step_to_next_step_ms")
 MAX_LISTED = 50  # missing / duplicate seq numbers listed per sender
+
+Cell = tuple[int, int]
 
 
 class AnalyseError(ValueError):
@@ -101,7 +110,12 @@ def _int_meta(meta: dict[str, str], key: str) -> int | None:
         return None
 
 
-def _grid(rec: Recording):
+def _inside(shape: tuple[int, ...]) -> Callable[[Any], bool]:
+    h, w = int(shape[0]), int(shape[1])
+    return lambda c: 0 <= c[0] < h and 0 <= c[1] < w
+
+
+def _grid(rec: Recording) -> GridMap:
     """The recorded map (attachment); a generated map can also be rebuilt from its name."""
     try:
         g = rec.grid()
@@ -111,280 +125,31 @@ def _grid(rec: Recording):
         return g
     spec = rec.meta.get("map", "")
     if spec.startswith("random:"):
-        from world.maps import load_map
-
         try:
             return load_map(spec)
         except ValueError as e:
             raise AnalyseError(f"{rec.path}: no map attached and {spec!r} does not load: {e}") from None
-    raise AnalyseError(f"{rec.path}: no map in the recording (attachment map.map missing)")
+    raise AnalyseError(f"{rec.path}: no map in the recording (attachment {MAP_ATTACHMENT} missing)")
 
 
-# ------------------------------------------------------------------------------ bus accounting
-
-def _raw_seq(env: dict) -> int | None:
-    """The envelope's sequence number, before validation (None if it has none)."""
-    seq = env.get("seq")
-    if isinstance(seq, bool) or not isinstance(seq, int) or seq < 0:
-        return None
-    return seq
-
-
-def _sender_stats(entries: list[int]) -> dict[str, Any]:
-    counts = Counter(entries)
-    dups = sorted(s for s, c in counts.items() if c > 1)
-    n_dups = sum(c - 1 for c in counts.values())
-    last = max(counts)
-    gaps = sorted(set(range(last + 1)) - set(counts))
-    return {"count": len(entries), "first_seq": min(counts), "last_seq": last,
-            "gaps": len(gaps), "missing": gaps[:MAX_LISTED],
-            "duplicates": n_dups, "duplicated": dups[:MAX_LISTED]}
-
-
-def _is_signed_by(raw: dict, secret: bytes) -> bool:
-    try:
-        P.check_mac(dict(raw), secret)
-        return True
-    except P.ProtocolError:
-        return False
-
-
-def _bus_accounting(rec: Recording) -> tuple[dict, dict, dict, dict]:
-    limits = rec.limits()
-    # A run with a secret signs every envelope: then "ours" means signed with the run's key.
-    secret = rec.secret
-    messages: dict[str, dict[str, Any]] = {}
-    kinds: Counter[str] = Counter()
-    per_sender: dict[str, list[int]] = defaultdict(list)
-    other = Counter()
-    for r in rec.records:
-        m = messages.setdefault(r.topic, {"kind": r.kind, "count": 0, "bytes": 0, "invalid": 0})
-        m["count"] += 1
-        m["bytes"] += len(r.data)
-        if r.kind != KIND_SAMPLE:
-            continue
-        try:
-            env = P.decode(r.data, rec.run, r.topic, limits, secret=secret)
-            kinds[env.kind] += 1
-        except P.ProtocolError:
-            m["invalid"] += 1
-        try:
-            raw = P.unpack_envelope(r.data)
-        except P.ProtocolError:
-            other["not_an_envelope"] += 1
-            continue
-        if raw.get("run") != rec.run:
-            other["foreign_run"] += 1
-            continue
-        if secret is not None and not _is_signed_by(raw, secret):
-            other["unsigned_or_forged"] += 1
-            continue
-        sender = raw.get("sender")
-        entry = _raw_seq(raw)
-        if not isinstance(sender, str) or entry is None:
-            other["no_sender_or_seq"] += 1
-            continue
-        per_sender[sender].append(entry)
-    senders = {s: _sender_stats(e) for s, e in sorted(per_sender.items())}
-    samples = [m for m in messages.values() if m["kind"] == KIND_SAMPLE]
-    totals = {"count": sum(m["count"] for m in samples), "bytes": sum(m["bytes"] for m in samples),
-              "invalid": sum(m["invalid"] for m in samples),
-              "liveliness": sum(m["count"] for m in messages.values() if m["kind"] == KIND_LIVELINESS),
-              "unattributed": dict(other)}
-    return dict(sorted(messages.items())), totals, dict(sorted(kinds.items())), senders
-
-
-# ------------------------------------------------------------------------------ the analysis
-
-def analyse_file(path: str | Path) -> Analysis:
-    return analyse_recording(read_recording(path))
-
-
-def analyse_recording(rec: Recording) -> Analysis:
-    grid = _grid(rec)
-    obstacles = grid.obstacles
-    shape = obstacles.shape
-    meta = rec.meta
-    robots_meta = _int_meta(meta, "robots")
-
-    steps_ev: dict[int, tuple[Any, P.StepMsg]] = {}
-    obs: dict[tuple[int, int], P.ObservationMsg] = {}
-    moves: dict[int, dict[int, tuple[Any, P.MoveMsg]]] = defaultdict(dict)
-    done: P.DoneMsg | None = None
-    for r, env in rec.envelopes():
-        m = env.msg
-        if isinstance(m, P.StepMsg):
-            steps_ev.setdefault(m.step, (r, m))
-        elif isinstance(m, P.ObservationMsg):
-            obs.setdefault((m.robot, m.step), m)
-        elif isinstance(m, P.MoveMsg):
-            moves[m.step].setdefault(m.robot, (r, m))
-        elif isinstance(m, P.DoneMsg) and done is None:
-            done = m
-    result = done.result if done is not None and done.ok and done.result else None
-
-    if not steps_ev:
-        why = f" (the run failed: {done.reason})" if done is not None and done.reason else ""
-        state = ", a truncated file" if rec.truncated else ""
-        raise AnalyseError(f"{rec.path}: no step of the run was recorded ({len(rec.records)} records{state}){why}")
-    n = robots_meta if robots_meta is not None else len(steps_ev[min(steps_ev)][1].positions)
-    steps_ev = {k: ev for k, ev in steps_ev.items() if len(ev[1].positions) == n}
-    inside = _inside(shape)
-    if not steps_ev or not all(inside(c) for _, m in steps_ev.values() for c in m.positions):
-        raise AnalyseError(f"{rec.path}: the step events do not fit the recorded map and robots")
-    last = max(steps_ev)
-    finished = any(m.final for _, m in steps_ev.values())
-    result_paths, result_targets = _trusted_result(result, shape, n)
-
-    # -- paths: step events, else that step's observations, else the recorded run result
-    positions: list[list[tuple[int, int]]] = []
-    alive: list[list[bool]] = []
-    filled: list[int] = []
-    for k in range(last + 1):
-        ev = steps_ev.get(k)
-        if ev is not None:
-            positions.append([tuple(p) for p in ev[1].positions])
-            alive.append(list(ev[1].alive))
-            continue
-        prev_alive = alive[-1] if alive else [True] * n
-        row: list[tuple[int, int] | None] = []
-        for i in range(n):
-            o = obs.get((i, k))
-            if o is not None and inside(o.cell):
-                row.append(o.cell)
-            elif result_paths is not None and k < len(result_paths[i]):
-                row.append(tuple(result_paths[i][k]))
-            elif not prev_alive[i]:
-                row.append(positions[-1][i])
-            else:
-                row.append(None)
-        if any(c is None for c in row):
-            break  # nothing in the recording says where the robots were: stop here
-        positions.append(row)  # type: ignore[arg-type]
-        alive.append(prev_alive)
-        filled.append(k)
-    steps = len(positions) - 1
-    paths: list[np.ndarray] = []
-    died_at: dict[int, int] = {}
-    for i in range(n):
-        end = steps
-        if not alive[steps][i]:  # gone at the end and never back: it died after its last alive step
-            end = max((k for k in range(steps + 1) if alive[k][i]), default=0)
-            died_at[i] = end
-        paths.append(np.asarray([positions[k][i] for k in range(max(end, -1) + 1)], dtype=np.int64).reshape(-1, 2))
-
-    # -- coverage and the metrics of swarm.core.metrics
-    coverage = [float(x) for x in M.coverage_curve(paths, shape, steps)]
-    world_cov = [steps_ev[k][1].coverage for k in range(steps + 1) if k in steps_ev]
-    world_cov_ok = all(coverage[k] == steps_ev[k][1].coverage for k in range(steps + 1) if k in steps_ev)
-    reach = _reachable(grid, meta, positions[0])
-    targets = None if result_targets is None else np.asarray(result_targets, dtype=np.int64).reshape(-1, 2)
-    rm = M.run_metrics(paths, obstacles, targets if targets is not None else np.zeros((0, 2), np.int64), steps,
-                       reachable=reach)
-    free_curve = [float(x) for x in M.free_coverage_curve(paths, obstacles, steps, reach)]
-    seen_targets = sorted({tuple(t) for (i, k), o in obs.items() if k <= steps for t in o.targets if inside(t)})
-    if targets is not None:
-        n_targets = len(targets)
-        found = M.targets_found(paths, targets, shape, steps)
-    else:
-        n_targets = _int_meta(meta, "targets")
-        found = len(seen_targets)
-    suc = (found / n_targets if n_targets else 1.0) if n_targets is not None else None
-
-    robots_doc = []
-    for i, p in enumerate(paths):
-        entry: dict[str, Any] = {"id": i, "path": [[int(r), int(c)] for r, c in p]}
-        if i in died_at:
-            entry["died_at"] = died_at[i]
-        entry.update({"distance": M.path_distance(p), "turns": M.path_turns(p), "turn_angle": M.turn_angle_total(p),
-                      "revisit": M.revisit_rate(p)})
-        robots_doc.append(entry)
-
-    # -- timing per step k = 0 .. steps-1
-    timing: dict[str, Any] = {ph: [] for ph in PHASES}
-    for key in LOG_TIMINGS:
-        timing[key] = []
-    per_robot: dict[str, dict[str, list[float | None]]] = {str(i): {ph: [] for ph in PHASES} for i in range(n)}
-    for k in range(steps):
-        mv = moves.get(k, {})
-        for ph in PHASES:
-            vals = [m.timing[ph] for _, m in mv.values() if ph in m.timing]
-            timing[ph].append(max(vals) if vals else None)
-            for i in range(n):
-                t = mv[i][1].timing.get(ph) if i in mv else None
-                per_robot[str(i)][ph].append(t)
-        t0 = steps_ev[k][0].log_time if k in steps_ev else None
-        t_moves = max((r.log_time for r, _ in mv.values()), default=None)
-        t_next = steps_ev[k + 1][0].log_time if k + 1 in steps_ev else None
-        timing["step_to_last_move_ms"].append((t_moves - t0) / 1e6 if t0 is not None and t_moves is not None else None)
-        timing["step_to_next_step_ms"].append((t_next - t0) / 1e6 if t0 is not None and t_next is not None else None)
-    timing["median"] = {key: _median(timing[key]) for key in (*PHASES, *LOG_TIMINGS)}
-    timing["p95"] = {key: _p95(timing[key]) for key in (*PHASES, *LOG_TIMINGS)}
-    timing["per_robot"] = per_robot
-    timing["world"] = done.timing if done is not None else []
-    timing["units"] = "ms; phases: the slowest robot per phase (MoveMsg.timing); *_ms: recorder log times"
-
-    messages, totals, kinds, senders = _bus_accounting(rec)
-
-    truncated = bool(rec.truncated or not finished)
-    checks: dict[str, Any] = {"coverage_equals_step_events": world_cov_ok and len(world_cov) > 0}
-    if result is not None:
-        checks["coverage_equals_result"] = coverage == [float(x) for x in result.get("coverage", [])]
-        checks["paths_equal_result"] = result_paths is not None and \
-            [e["path"] for e in robots_doc] == [[list(c) for c in p] for p in result_paths]
-        checks["targets_found_equals_result"] = found == result.get("targets_found")
-    doc: dict[str, Any] = {
-        "format": FORMAT,
-        "file": str(rec.path),
-        "segments": rec.segments,
-        "run": rec.run,
-        "map": {"source": meta.get("map", grid.source), "height": int(shape[0]), "width": int(shape[1])},
-        "algorithm": meta.get("algorithm", result.get("algorithm") if result else None),
-        "seed": _int_meta(meta, "seed"),
-        "steps": steps,
-        "steps_budget": _int_meta(meta, "steps"),
-        "truncated": truncated,
-        "file_truncated": bool(rec.truncated),
-        "finished": finished,
-        "done": None if done is None else {"ok": done.ok, "reason": done.reason},
-        "coverage": coverage,
-        "free_coverage": free_curve,
-        "robots": robots_doc,
-        "targets": None if targets is None else [[int(r), int(c)] for r, c in targets],
-        "targets_total": n_targets,
-        "targets_seen": [[int(r), int(c)] for r, c in seen_targets],
-        "targets_found": int(found),
-        "cov": coverage[-1],
-        "suc": suc,
-        "free_cov": free_curve[-1],
-        "revisit": rm.revisit,
-        "distance": float(sum(e["distance"] for e in robots_doc)),
-        "turns": int(sum(e["turns"] for e in robots_doc)),
-        "steps_to": {"95": M.steps_to(free_curve, 0.95), "99": M.steps_to(free_curve, 0.99),
-                     "100": M.steps_to(free_curve, 1.0), "curve": "free"},
-        "timing": timing,
-        "messages": messages,
-        "message_totals": totals,
-        "message_kinds": kinds,
-        "senders": senders,
-        "gaps": sum(s["gaps"] for s in senders.values()),
-        "duplicates": sum(s["duplicates"] for s in senders.values()),
-        "filled_steps": filled,
-        "checks": checks,
-    }
+def _params(rec: Recording) -> dict[str, Any]:
+    """The recorded planner parameters; unreadable ones read as none (only the BIN heatmaps need
+    them, and they then use the defaults)."""
     try:
         params = rec.params()
     except ValueError:
-        params = {}  # unreadable parameters: only the BIN heatmaps need them (they then use the defaults)
-    return Analysis(doc, obstacles, paths, targets, params if isinstance(params, dict) else {}, free_curve)
+        return {}
+    return params if isinstance(params, dict) else {}
 
 
-def _inside(shape: tuple[int, ...]):
-    h, w = int(shape[0]), int(shape[1])
-    return lambda c: 0 <= c[0] < h and 0 <= c[1] < w
+# ------------------------------------------------------------------------------ the run result
+
+def _run_result(done: P.DoneMsg | None) -> dict | None:
+    """The result a finished run published, if it did."""
+    return done.result if done is not None and done.ok and done.result else None
 
 
-def _cells_or_none(v: Any, inside) -> list[tuple[int, int]] | None:
+def _cells_or_none(v: Any, inside: Callable[[Any], bool]) -> list[Cell] | None:
     """A list of on-map [row, col] cells from untrusted JSON, or None if it is anything else."""
     if not isinstance(v, list):
         return None
@@ -412,10 +177,103 @@ def _trusted_result(result: dict | None, shape: tuple[int, ...], n: int) -> tupl
     return paths, _cells_or_none(result.get("targets"), inside)
 
 
-def _reachable(grid: Any, meta: dict[str, str], first: list[tuple[int, int]]) -> np.ndarray | None:
-    """Free coverage's denominator: free cells reachable from the starts (meta, else step 0)."""
-    from world.maps import reachable_mask
+# ------------------------------------------------------------------------------ paths
 
+def _step_events(rec: Recording, index: RunIndex, shape: tuple[int, ...],
+                 done: P.DoneMsg | None) -> tuple[int, dict[int, Logged[P.StepMsg]]]:
+    """The number of robots (metadata, else the first step event) and the step events that
+    place that many robots on the map; an AnalyseError when there are none."""
+    events = index.events()
+    if not events:
+        why = f" (the run failed: {done.reason})" if done is not None and done.reason else ""
+        state = ", a truncated file" if rec.truncated else ""
+        raise AnalyseError(f"{rec.path}: no step of the run was recorded ({len(rec.records)} records{state}){why}")
+    robots = _int_meta(rec.meta, "robots")
+    n = robots if robots is not None else len(events[min(events)].msg.positions)
+    events = {k: ev for k, ev in events.items() if len(ev.msg.positions) == n}
+    inside = _inside(shape)
+    if not events or not all(inside(c) for ev in events.values() for c in ev.msg.positions):
+        raise AnalyseError(f"{rec.path}: the step events do not fit the recorded map and robots")
+    return n, events
+
+
+@dataclass
+class _Track:
+    """Where the robots were at steps 0 .. steps and who was alive then."""
+
+    positions: list[list[Cell]]
+    alive: list[list[bool]]
+    filled: list[int] = field(default_factory=list)  # steps without an event, rebuilt from other records
+
+    @property
+    def steps(self) -> int:
+        return len(self.positions) - 1
+
+
+def _track(events: dict[int, Logged[P.StepMsg]], index: RunIndex, n: int, result_paths: list | None,
+           inside: Callable[[Any], bool]) -> _Track:
+    """Each step's positions from its step event, else from that step's observations, else from
+    the run result; a robot that is away keeps its cell. Ends where nothing says where a robot was."""
+    track = _Track([], [])
+    for k in range(max(events) + 1):
+        ev = events.get(k)
+        if ev is not None:
+            track.positions.append([tuple(p) for p in ev.msg.positions])
+            track.alive.append(list(ev.msg.alive))
+            continue
+        prev_alive = track.alive[-1] if track.alive else [True] * n
+        observed = index.steps[k].observations if k in index.steps else {}
+        row: list[Cell | None] = []
+        for i in range(n):
+            o = observed.get(i)
+            if o is not None and inside(o.cell):
+                row.append(o.cell)
+            elif result_paths is not None and k < len(result_paths[i]):
+                row.append(tuple(result_paths[i][k]))
+            elif not prev_alive[i]:
+                row.append(track.positions[-1][i])
+            else:
+                row.append(None)
+        if any(c is None for c in row):
+            break  # nothing in the recording says where the robots were: stop here
+        track.positions.append(row)  # type: ignore[arg-type]
+        track.alive.append(prev_alive)
+        track.filled.append(k)
+    return track
+
+
+def _robot_paths(track: _Track, n: int) -> tuple[list[np.ndarray], dict[int, int]]:
+    """Each robot's path, and the step each robot that is gone at the end was last alive (it died
+    then: the path stops there)."""
+    steps = track.steps
+    paths: list[np.ndarray] = []
+    died_at: dict[int, int] = {}
+    for i in range(n):
+        end = steps
+        if not track.alive[steps][i]:
+            end = max((k for k in range(steps + 1) if track.alive[k][i]), default=0)
+            died_at[i] = end
+        cells = [track.positions[k][i] for k in range(max(end, -1) + 1)]
+        paths.append(np.asarray(cells, dtype=np.int64).reshape(-1, 2))
+    return paths, died_at
+
+
+def _robots_doc(paths: list[np.ndarray], died_at: dict[int, int]) -> list[dict[str, Any]]:
+    out = []
+    for i, p in enumerate(paths):
+        entry: dict[str, Any] = {"id": i, "path": [[int(r), int(c)] for r, c in p]}
+        if i in died_at:
+            entry["died_at"] = died_at[i]
+        entry.update({"distance": M.path_distance(p), "turns": M.path_turns(p), "turn_angle": M.turn_angle_total(p),
+                      "revisit": M.revisit_rate(p)})
+        out.append(entry)
+    return out
+
+
+# ------------------------------------------------------------------------------ coverage and targets
+
+def _reachable(grid: GridMap, meta: dict[str, str], first: list[Cell]) -> np.ndarray | None:
+    """Free coverage's denominator: free cells reachable from the starts (meta, else step 0)."""
     try:
         starts = json.loads(meta["starts"])
     except (KeyError, ValueError):
@@ -424,6 +282,188 @@ def _reachable(grid: Any, meta: dict[str, str], first: list[tuple[int, int]]) ->
         return reachable_mask(grid, np.asarray(starts, dtype=np.int64).reshape(-1, 2))
     except (ValueError, TypeError, IndexError):
         return None
+
+
+@dataclass
+class _Coverage:
+    total: list[float]       # covered fraction of all cells, steps 0 .. steps
+    free: list[float]        # covered fraction of the reachable free cells
+    matches_events: bool     # equal to the coverage every recorded step event announced
+
+
+def _coverage(grid: GridMap, meta: dict[str, str], paths: list[np.ndarray], track: _Track,
+              events: dict[int, Logged[P.StepMsg]]) -> _Coverage:
+    steps = track.steps
+    total = [float(x) for x in M.coverage_curve(paths, grid.obstacles.shape, steps)]
+    announced = [k for k in range(steps + 1) if k in events]
+    matches = bool(announced) and all(total[k] == events[k].msg.coverage for k in announced)
+    reach = _reachable(grid, meta, track.positions[0])
+    free = [float(x) for x in M.free_coverage_curve(paths, grid.obstacles, steps, reach)]
+    return _Coverage(total, free, matches)
+
+
+@dataclass
+class _Targets:
+    targets: np.ndarray | None   # the run result's targets, when it was recorded
+    total: int | None            # how many there were (result, else metadata)
+    seen: list[Cell]             # the targets the observations reported
+    found: int
+
+    @property
+    def suc(self) -> float | None:
+        if self.total is None:
+            return None
+        return self.found / self.total if self.total else 1.0
+
+    def doc(self) -> dict[str, Any]:
+        return {"targets": None if self.targets is None else [[int(r), int(c)] for r, c in self.targets],
+                "targets_total": self.total,
+                "targets_seen": [[int(r), int(c)] for r, c in self.seen],
+                "targets_found": int(self.found)}
+
+
+def _targets(index: RunIndex, meta: dict[str, str], paths: list[np.ndarray], shape: tuple[int, ...], steps: int,
+             result_targets: list | None) -> _Targets:
+    """Targets found: by the paths over the run result's targets, else as many as observed."""
+    inside = _inside(shape)
+    seen = sorted({tuple(t) for k, s in index.steps.items() if k <= steps
+                   for o in s.observations.values() for t in o.targets if inside(t)})
+    if result_targets is None:
+        return _Targets(None, _int_meta(meta, "targets"), seen, len(seen))
+    targets = np.asarray(result_targets, dtype=np.int64).reshape(-1, 2)
+    return _Targets(targets, len(targets), seen, M.targets_found(paths, targets, shape, steps))
+
+
+# ------------------------------------------------------------------------------ timing
+
+def _timing(index: RunIndex, events: dict[int, Logged[P.StepMsg]], steps: int, n: int,
+            done: P.DoneMsg | None) -> dict[str, Any]:
+    """Per step k = 0 .. steps-1: the slowest robot per phase, the log-time spans; with medians,
+    95th percentiles, every robot's own phases and the world's per-step timing."""
+    timing: dict[str, Any] = {ph: [] for ph in PHASES}
+    for key in LOG_TIMINGS:
+        timing[key] = []
+    per_robot: dict[str, dict[str, list[float | None]]] = {str(i): {ph: [] for ph in PHASES} for i in range(n)}
+    for k in range(steps):
+        moves = index.steps[k].moves if k in index.steps else {}
+        for ph in PHASES:
+            vals = [m.msg.timing[ph] for m in moves.values() if ph in m.msg.timing]
+            timing[ph].append(max(vals) if vals else None)
+            for i in range(n):
+                per_robot[str(i)][ph].append(moves[i].msg.timing.get(ph) if i in moves else None)
+        t0 = events[k].log_time if k in events else None
+        t_moves = max((m.log_time for m in moves.values()), default=None)
+        t_next = events[k + 1].log_time if k + 1 in events else None
+        timing["step_to_last_move_ms"].append(_span_ms(t0, t_moves))
+        timing["step_to_next_step_ms"].append(_span_ms(t0, t_next))
+    timing["median"] = {key: _median(timing[key]) for key in (*PHASES, *LOG_TIMINGS)}
+    timing["p95"] = {key: _p95(timing[key]) for key in (*PHASES, *LOG_TIMINGS)}
+    timing["per_robot"] = per_robot
+    timing["world"] = done.timing if done is not None else []
+    timing["units"] = "ms; phases: the slowest robot per phase (MoveMsg.timing); *_ms: recorder log times"
+    return timing
+
+
+def _span_ms(t0: int | None, t1: int | None) -> float | None:
+    return (t1 - t0) / 1e6 if t0 is not None and t1 is not None else None
+
+
+# ------------------------------------------------------------------------------ bus accounting
+
+def _sender_stats(entries: list[int]) -> dict[str, Any]:
+    counts = Counter(entries)
+    dups = sorted(s for s, c in counts.items() if c > 1)
+    n_dups = sum(c - 1 for c in counts.values())
+    last = max(counts)
+    gaps = sorted(set(range(last + 1)) - set(counts))
+    return {"count": len(entries), "first_seq": min(counts), "last_seq": last,
+            "gaps": len(gaps), "missing": gaps[:MAX_LISTED],
+            "duplicates": n_dups, "duplicated": dups[:MAX_LISTED]}
+
+
+def _bus(index: RunIndex) -> dict[str, Any]:
+    """The JSON's message statistics: per key, totals, per kind, per sender, gaps, duplicates."""
+    messages = {key: t.as_dict() for key, t in sorted(index.topics.items())}
+    samples = [m for m in messages.values() if m["kind"] == KIND_SAMPLE]
+    totals = {"count": sum(m["count"] for m in samples), "bytes": sum(m["bytes"] for m in samples),
+              "invalid": sum(m["invalid"] for m in samples),
+              "liveliness": sum(m["count"] for m in messages.values() if m["kind"] == KIND_LIVELINESS),
+              "unattributed": dict(index.unattributed)}
+    senders = {s: _sender_stats(e) for s, e in sorted(index.sender_seqs.items())}
+    return {"messages": messages, "message_totals": totals, "message_kinds": dict(sorted(index.kinds.items())),
+            "senders": senders, "gaps": sum(s["gaps"] for s in senders.values()),
+            "duplicates": sum(s["duplicates"] for s in senders.values())}
+
+
+# ------------------------------------------------------------------------------ the analysis
+
+def analyse_file(path: str | Path) -> Analysis:
+    return analyse_recording(read_recording(path))
+
+
+def analyse_recording(rec: Recording) -> Analysis:
+    grid = _grid(rec)
+    shape = grid.obstacles.shape
+    index = RunIndex.of(rec)
+    done = index.done.msg if index.done is not None else None
+    result = _run_result(done)
+    n, events = _step_events(rec, index, shape, done)
+    result_paths, result_targets = _trusted_result(result, shape, n)
+    track = _track(events, index, n, result_paths, _inside(shape))
+    steps = track.steps
+    paths, died_at = _robot_paths(track, n)
+    robots = _robots_doc(paths, died_at)
+    cov = _coverage(grid, rec.meta, paths, track, events)
+    targets = _targets(index, rec.meta, paths, shape, steps, result_targets)
+    finished = any(ev.msg.final for ev in events.values())
+    doc: dict[str, Any] = {
+        **_header(rec, grid, result),
+        "steps": steps,
+        "steps_budget": _int_meta(rec.meta, "steps"),
+        "truncated": bool(rec.truncated or not finished),
+        "file_truncated": bool(rec.truncated),
+        "finished": finished,
+        "done": None if done is None else {"ok": done.ok, "reason": done.reason},
+        "coverage": cov.total,
+        "free_coverage": cov.free,
+        "robots": robots,
+        **targets.doc(),
+        "cov": cov.total[-1],
+        "suc": targets.suc,
+        "free_cov": cov.free[-1],
+        "revisit": M.team_revisit_rate(paths),
+        "distance": float(sum(e["distance"] for e in robots)),
+        "turns": int(sum(e["turns"] for e in robots)),
+        "steps_to": {"95": M.steps_to(cov.free, 0.95), "99": M.steps_to(cov.free, 0.99),
+                     "100": M.steps_to(cov.free, 1.0), "curve": "free"},
+        "timing": _timing(index, events, steps, n, done),
+        **_bus(index),
+        "filled_steps": track.filled,
+        "checks": _checks(cov, robots, targets, result, result_paths),
+    }
+    return Analysis(doc, grid.obstacles, paths, targets.targets, _params(rec), cov.free)
+
+
+def _header(rec: Recording, grid: GridMap, result: dict | None) -> dict[str, Any]:
+    """The JSON's first keys: which file, run, map, algorithm and seed."""
+    meta = rec.meta
+    h, w = grid.obstacles.shape
+    return {"format": FORMAT, "file": str(rec.path), "segments": rec.segments, "run": rec.run,
+            "map": {"source": meta.get("map", grid.source), "height": int(h), "width": int(w)},
+            "algorithm": meta.get("algorithm", result.get("algorithm") if result else None),
+            "seed": _int_meta(meta, "seed")}
+
+
+def _checks(cov: _Coverage, robots: list[dict[str, Any]], targets: _Targets, result: dict | None,
+            result_paths: list | None) -> dict[str, bool]:
+    """Whether the recomputed numbers equal what the run announced (step events, run result)."""
+    checks = {"coverage_equals_step_events": cov.matches_events}
+    if result is not None:
+        checks["coverage_equals_result"] = cov.total == [float(x) for x in result.get("coverage", [])]
+        checks["paths_equal_result"] = result_paths is not None and \
+            [e["path"] for e in robots] == [[list(c) for c in p] for p in result_paths]
+        checks["targets_found_equals_result"] = targets.found == result.get("targets_found")
+    return checks
 
 
 # ------------------------------------------------------------------------------ text
@@ -538,10 +578,6 @@ def _save(plt: Any, fig: Any, path: Path) -> Path:
 
 
 def write_plots(a: Analysis, out_dir: str | Path, at: list[int] | None = None) -> list[Path]:
-    from swarm.planners.base import config_from_dict
-    from swarm.sim import bin_snapshots_from_paths
-    from tools.plots import pyplot, draw_activity, draw_trajectories
-
     at = default_at(a.steps) if at is None else at
     too_far = [k for k in at if k > a.steps]
     if too_far:
@@ -604,8 +640,6 @@ def write_plots(a: Analysis, out_dir: str | Path, at: list[int] | None = None) -
 
 
 def write_compare_plots(a: Analysis, b: Analysis, out_dir: str | Path) -> list[Path]:
-    from tools.plots import pyplot, draw_trajectories
-
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     plt = pyplot()
@@ -628,16 +662,6 @@ def write_compare_plots(a: Analysis, b: Analysis, out_dir: str | Path) -> list[P
 
 
 # ------------------------------------------------------------------------------ command line
-
-def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("file", metavar="FILE", help="an MCAP recording (finished or truncated; run.1.mcap ... follow)")
-    parser.add_argument("--json", default=None, metavar="OUT", help=f"write the analysis ({FORMAT}) to OUT")
-    parser.add_argument("--plots", default=None, metavar="DIR",
-                        help="write trajectories.png, coverage.png, bin_step<K>.png, latency.png (and compare_*.png)")
-    parser.add_argument("--at", default=None, metavar="K,K",
-                        help="steps of the BIN heatmaps (default: 10 and the last step)")
-    parser.add_argument("--compare", default=None, metavar="FILE2", help="put a second recording side by side")
-
 
 def run(args: argparse.Namespace) -> int:
     try:
@@ -690,13 +714,3 @@ def _jsonable(x: Any) -> Any:
     if isinstance(x, (float, np.floating)):
         return float(x) if math.isfinite(x) else None
     return x
-
-
-def main(argv: list[str] | None = None) -> int:
-    p = argparse.ArgumentParser(prog="swarm analyse", description=__doc__.split("\n")[0])
-    add_arguments(p)
-    return run(p.parse_args(argv))
-
-
-if __name__ == "__main__":
-    sys.exit(main())

@@ -58,10 +58,13 @@ import numpy as np
 from mcap.writer import CompressionType, Writer
 
 from swarm import __version__
-from swarm.net import protocol as P
 from swarm.core.geometry import window_slices
+from swarm.core.metrics import searched_after
+from swarm.net import protocol as P
 from swarm.planners.binswarm import PLAN_KEY, RoutePlan
-from tools.recording import Recording, RecordingError, read_recording
+from swarm.planners.config import PlannerConfig, config_from_dict
+from swarm.sim import bin_snapshots_from_paths
+from tools.recording import Logged, Recording, RecordingError, RunIndex, read_recording
 
 log = logging.getLogger(__name__)
 
@@ -469,19 +472,17 @@ def deletion(ts: int, eid: str) -> dict:
 
 @dataclass
 class _Run:
-    """The parts of a recording the export draws, checked and indexed by step."""
+    """The parts of a recording the export draws: its index, checked, and the steps 0..K whose
+    step events were all recorded (a truncated recording ends at the first one missing)."""
 
     rec: Recording
+    index: RunIndex
     obstacles: np.ndarray
-    steps: list[tuple[int, P.StepMsg]]                       # (log_time, msg) for steps 0..K, contiguous
-    moves: dict[tuple[int, int], P.MoveMsg]                  # (step, robot) -> move
-    tokens: list[tuple[int, int, np.ndarray]]                # (step, to, vbin_q)
-    plans: dict[int, RoutePlan]                              # step made -> the binswarm plan tokens carried
-    found: dict[int, set[tuple[int, int]]]                   # step -> targets observed at that step
-    done: tuple[int, P.DoneMsg] | None
-    alive_events: list[tuple[int, str, bool]]                # (log_time, role, alive)
-    first_time: int
-    last_time: int
+    plans: dict[int, RoutePlan]                    # step made -> the binswarm plan its tokens carried
+    steps: list[Logged[P.StepMsg]] = field(init=False)
+
+    def __post_init__(self) -> None:
+        self.steps = self.index.contiguous_events()
 
     @property
     def height(self) -> int:
@@ -491,11 +492,21 @@ class _Run:
     def last_step(self) -> int:
         return len(self.steps) - 1
 
+    @property
+    def first_time(self) -> int:
+        t = self.steps[0].log_time
+        return t if self.index.first_time is None else min(self.index.first_time, t)
+
+    @property
+    def last_time(self) -> int:
+        t = self.steps[-1].log_time
+        return t if self.index.last_time is None else max(self.index.last_time, t)
+
     def step_at(self, t: int) -> int | None:
         """The step running at time t (the last step message at or before t)."""
         k = None
-        for i, (lt, _) in enumerate(self.steps):
-            if lt <= t:
+        for i, ev in enumerate(self.steps):
+            if ev.log_time <= t:
                 k = i
             else:
                 break
@@ -503,16 +514,31 @@ class _Run:
 
     def paths(self) -> list[np.ndarray]:
         """Each robot's cells at steps 0..K (a robot that died stops at its last alive step)."""
-        n = len(self.steps[0][1].positions)
+        n = len(self.steps[0].msg.positions)
         out = []
         for i in range(n):
             cells = []
-            for _, m in self.steps:
-                if not m.alive[i]:
+            for ev in self.steps:
+                if not ev.msg.alive[i]:
                     break
-                cells.append(m.positions[i])
+                cells.append(ev.msg.positions[i])
             out.append(np.asarray(cells, dtype=np.int64).reshape(-1, 2))
         return out
+
+    def move(self, step: int, robot: int) -> P.MoveMsg | None:
+        m = self.index.steps[step].moves.get(robot)
+        return None if m is None else m.msg
+
+    def vbins(self, step: int) -> list[tuple[int, np.ndarray]]:
+        """(receiving robot, VBIN) of the step's tokens that carry a VBIN of the map's size."""
+        h, w = self.obstacles.shape
+        return [(to, np.frombuffer(m.vbin_q, "<f8").reshape(h, w))
+                for to, m in self.index.steps[step].tokens.items()
+                if m.vbin_q is not None and len(m.vbin_q) == h * w * 8]
+
+    def found_at(self, step: int) -> set[tuple[int, int]]:
+        """The targets the step's observations report."""
+        return {tuple(c) for o in self.index.steps[step].observations.values() for c in o.targets}
 
 
 def plans_of(extras: dict[int, list[dict]], robots: int, shape: tuple[int, int], src: str) -> dict[int, RoutePlan]:
@@ -529,6 +555,16 @@ def plans_of(extras: dict[int, list[dict]], robots: int, shape: tuple[int, int],
     return plans
 
 
+def plan_extras(index: RunIndex) -> dict[int, list[dict]]:
+    """Step -> the extras of its tokens that carry a binswarm plan (steps without one left out)."""
+    out = {}
+    for k in sorted(index.steps):
+        found = [m.extra for m in index.steps[k].tokens.values() if PLAN_KEY in m.extra]
+        if found:
+            out[k] = found
+    return out
+
+
 def _load(src: str | Path) -> _Run:
     rec = read_recording(src)
     try:
@@ -538,50 +574,20 @@ def _load(src: str | Path) -> _Run:
     if grid is None:
         raise RecordingError(f"{src}: no map attached (not a binswarm recording?)")
     obstacles = np.asarray(grid.obstacles, bool)
-    shape = obstacles.shape
-    by_step: dict[int, tuple[int, P.StepMsg]] = {}
-    moves: dict[tuple[int, int], P.MoveMsg] = {}
-    tokens: list[tuple[int, int, np.ndarray]] = []
-    found: dict[int, set[tuple[int, int]]] = {}
-    plan_msgs: dict[int, list[dict]] = {}  # step -> the extras of its tokens that carry a plan
-    done = None
-    for r, env in rec.envelopes():
-        m = env.msg
-        if isinstance(m, P.StepMsg):
-            by_step.setdefault(m.step, (r.log_time, m))
-        elif isinstance(m, P.MoveMsg):
-            moves.setdefault((m.step, m.robot), m)
-        elif isinstance(m, P.TokenMsg):
-            if m.vbin_q is not None and len(m.vbin_q) == shape[0] * shape[1] * 8:
-                tokens.append((m.step, m.to, np.frombuffer(m.vbin_q, "<f8").reshape(shape)))
-            if PLAN_KEY in m.extra:
-                plan_msgs.setdefault(m.step, []).append(m.extra)
-        elif isinstance(m, P.ObservationMsg):
-            found.setdefault(m.step, set()).update(tuple(c) for c in m.targets)
-        elif isinstance(m, P.DoneMsg) and done is None:
-            done = (r.log_time, m)
-    steps = []
-    while len(steps) in by_step:
-        steps.append(by_step[len(steps)])
+    index = RunIndex.of(rec)
+    steps = index.contiguous_events()
     if not steps:
         raise RecordingError(f"{src}: no step of the run was recorded (nothing to export)")
-    if len(steps) < len(by_step):
+    if len(steps) < len(index.events()):
         log.warning("%s: step %d is missing; exporting steps 0-%d only", src, len(steps), len(steps) - 1)
-    n = len(steps[0][1].positions)
-    if any(len(m.positions) != n for _, m in steps):
+    n = len(steps[0].msg.positions)
+    if any(len(ev.msg.positions) != n for ev in steps):
         raise RecordingError(f"{src}: the step messages disagree on the number of robots")
-    plans = plans_of(plan_msgs, n, shape, str(src))
-    alive_events = []
-    for r, alive in rec.liveliness():
-        alive_events.append((r.log_time, r.topic.rsplit("/", 1)[-1], alive))
-    times = [r.log_time for r in rec.records]
-    return _Run(rec, obstacles, steps, moves, tokens, plans, found, done, alive_events,
-                min(times + [steps[0][0]]), max(times + [steps[-1][0]]))
+    plans = plans_of(plan_extras(index), n, obstacles.shape, str(src))
+    return _Run(rec, index, obstacles, plans)
 
 
-def _planner_config(run: _Run):
-    from swarm.planners.base import config_from_dict
-
+def _planner_config(run: _Run) -> PlannerConfig:
     try:
         return config_from_dict(run.rec.params())
     except (ValueError, TypeError) as e:
@@ -625,12 +631,13 @@ def _events(run: _Run) -> list[tuple[int, str, dict]]:
 
     meta = run.rec.meta
     h, w = run.obstacles.shape
-    n = len(run.steps[0][1].positions)
+    n = len(run.steps[0].msg.positions)
     add(run.first_time, LOG_INFO, f"run {run.rec.run or '?'}: {meta.get('algorithm', '?')}, {n} robots, "
         f"{meta.get('steps', '?')} steps on {meta.get('map', '?')} ({w}x{h}), seed {meta.get('seed', '?')}", "export")
-    end_time = run.done[0] if run.done else None
-    final_seen = run.steps[-1][1].final
-    for t, role, alive in run.alive_events:
+    end_time = run.index.done.log_time if run.index.done else None
+    final_seen = run.steps[-1].msg.final
+    for t, key, alive in run.index.liveliness:
+        role = key.rsplit("/", 1)[-1]
         if alive:
             add(t, LOG_INFO, f"{role} joined", role)
             continue
@@ -639,14 +646,15 @@ def _events(run: _Run) -> list[tuple[int, str, dict]]:
         # before that event's sample (two channels, no common order), so a departure just before
         # the final event of a finished run is the run ending too
         ended = ((end_time is not None and t >= end_time)
-                 or (final_seen and t >= run.steps[-1][0] - FINAL_SLACK_NS))
+                 or (final_seen and t >= run.steps[-1].log_time - FINAL_SLACK_NS))
         if ended or role == "recorder":
             add(t, LOG_INFO, f"{role} left", role)
         else:
             where = "before the first step" if k is None else f"at step {k}"
             add(t, LOG_WARNING, f"{role} left {where}, before the run ended", role)
     prev_alive: list[bool] | None = None
-    for k, (t, m) in enumerate(run.steps):
+    for k, ev in enumerate(run.steps):
+        t, m = ev.log_time, ev.msg
         for rid, reason in m.refused:
             add(t, LOG_WARNING, f"step {k - 1}: the move of robot {rid} was refused ({reason})", "world")
         if prev_alive is not None:
@@ -654,12 +662,13 @@ def _events(run: _Run) -> list[tuple[int, str, dict]]:
                 if was and not now:
                     add(t, LOG_ERROR, f"robot {i} died at step {k}", "world")
         prev_alive = list(m.alive)
-    if run.done is not None:
-        t, d = run.done
+    if run.index.done is not None:
+        t, d = run.index.done.log_time, run.index.done.msg
+        last_cov = run.steps[-1].msg.coverage
         if d.ok:
             res = d.result
-            cov = res.get("coverage") or [run.steps[-1][1].coverage]
-            cov_last = cov[-1] if isinstance(cov, list) and cov else run.steps[-1][1].coverage
+            cov = res.get("coverage") or [last_cov]
+            cov_last = cov[-1] if isinstance(cov, list) and cov else last_cov
             targets = res.get("targets")
             total = len(targets) if isinstance(targets, list) else "?"
             add(t, LOG_INFO, f"run done: coverage {100 * float(cov_last):.2f} %, targets {res.get('targets_found', '?')}"
@@ -668,7 +677,7 @@ def _events(run: _Run) -> list[tuple[int, str, dict]]:
             add(t, LOG_ERROR, f"run failed: {d.reason or 'no reason given'}", "world")
     if run.rec.truncated:
         add(run.last_time, LOG_WARNING, f"recording truncated: exported steps 0-{run.last_step}", "export")
-    elif run.done is None:
+    elif run.index.done is None:
         add(run.last_time, LOG_WARNING, f"the recording ends without the run's result (last step {run.last_step})",
             "export")
     out.sort(key=lambda e: e[0])
@@ -677,31 +686,25 @@ def _events(run: _Run) -> list[tuple[int, str, dict]]:
 
 def _step_stream(run: _Run) -> Iterator[tuple[int, str, dict]]:
     """(log_time, topic, message) of the map and of every step, in step order."""
-    from swarm.core.metrics import searched_after
-    from swarm.sim import bin_snapshots_from_paths
-
     h, w = run.obstacles.shape
     paths = run.paths()
     last = run.last_step
     first = searched_after(paths, run.obstacles.shape, last)
     bins = bin_snapshots_from_paths(run.obstacles, paths, _planner_config(run), range(last + 1))
-    tokens: dict[int, list[tuple[int, np.ndarray]]] = {}
-    for step, to, q in run.tokens:
-        if step <= last:
-            tokens.setdefault(step, []).append((to, q))
     yield run.first_time, TOPIC_MAP, map_grid(run.first_time, run.obstacles)
     found: set[tuple[int, int]] = set()
     was_alive: set[int] = set()
     plan: RoutePlan | None = None
     kinds = ("robot", "plan", "route") if run.plans else ("robot", "plan")  # the entities a robot has
-    for k, (t, m) in enumerate(run.steps):
+    for k, ev in enumerate(run.steps):
+        t, m = ev.log_time, ev.msg
         searched = (first >= 0) & (first <= k)
         yield t, TOPIC_COVERAGE, coverage_grid(t, searched)
         plan = run.plans.get(k, plan)
         yield t, TOPIC_BIN, activity_grid(t, bins[k], BIN_Z)
-        for to, q in tokens.get(k, []):
+        for to, q in run.vbins(k):
             yield t, topic_vbin(to), activity_grid(t, q, VBIN_Z)
-        found |= run.found.get(k, set())
+        found |= run.found_at(k)
         entities, deletions = [], []
         alive = {i for i, a in enumerate(m.alive) if a}
         for i in sorted(was_alive - alive):
@@ -710,7 +713,7 @@ def _step_stream(run: _Run) -> Iterator[tuple[int, str, dict]]:
             here = m.positions[i]
             entities.append(robot_entity(t, i, here, h, k))
             entities.append(trail_entity(t, i, [tuple(c) for c in paths[i][:k + 1].tolist()], h))
-            move = run.moves.get((k, i))
+            move = run.move(k, i)
             entities.append(plan_entity(t, i, here, list(move.path) if move else [], h))
             if plan is not None:
                 entities.append(route_entity(t, i, here, still_sensing(plan.route_cells(i, w), searched), h, plan.step))
@@ -727,7 +730,7 @@ def export_foxglove(src: str | Path, out: str | Path) -> ExportSummary:
         raise RecordingError(f"{out}: refusing to overwrite the recording itself")
     run = _load(src)
     events = _events(run)
-    vbin_topics = sorted({to for step, to, _ in run.tokens if step <= run.last_step})
+    vbin_topics = sorted({to for k in range(len(run.steps)) for to, _ in run.vbins(k)})
     out.parent.mkdir(parents=True, exist_ok=True)
     tmp = out.with_name(f".{out.name}.{os.getpid()}.tmp")
     counts: dict[str, int] = {}
@@ -754,21 +757,12 @@ def export_foxglove(src: str | Path, out: str | Path) -> ExportSummary:
     finally:
         if tmp.exists():
             tmp.unlink()
-    return ExportSummary(src, out, run.rec.run, len(run.steps[0][1].positions), len(run.steps),
-                         run.rec.truncated, run.done is not None, counts,
+    return ExportSummary(src, out, run.rec.run, len(run.steps[0].msg.positions), len(run.steps),
+                         run.rec.truncated, run.index.done is not None, counts,
                          sum(1 for k in run.plans if k <= run.last_step))
 
 
 # ------------------------------------------------------------------------------ command line
-
-def add_arguments(parser: argparse.ArgumentParser) -> None:
-    """The arguments of `swarm export` (swarm/cli.py calls this on its `export` sub-parser)."""
-    parser.add_argument("file", metavar="FILE", help="a binswarm .mcap recording (truncated ones too)")
-    parser.add_argument("--foxglove", required=True, metavar="OUT.mcap",
-                        help="write map, coverage, BIN/VBIN grids, robots (with their planned paths and, for "
-                             "binswarm, the routes of its plan) and events with foxglove.* schemas (JSON) for the "
-                             "Foxglove app")
-
 
 def run(args: argparse.Namespace) -> int:
     """`swarm export`: 0 on success; a one-line error on stderr and 2 for an unusable file."""

@@ -1,4 +1,4 @@
-"""The paper's published results (SPEC §5) as data, for printing beside our own numbers.
+"""The paper's published results (its Tables III and IV) as data, for printing beside our own numbers.
 
 Every entry is (Cov_ave %, Std as a fraction, Suc_ave %) exactly as printed in the paper's
 Tables III and IV. Only four algorithms appear there; ``frontier``, ``random`` and any later
@@ -15,6 +15,8 @@ from dataclasses import dataclass
 
 @dataclass(frozen=True)
 class PaperResult:
+    """One cell of the paper's tables."""
+
     cov: float  # Cov_ave, percent
     std: float  # Std of coverage, fraction (eq. 25)
     suc: float  # Suc_ave, percent

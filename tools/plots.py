@@ -13,6 +13,7 @@ import numpy as np
 
 
 def pyplot() -> Any:
+    """matplotlib.pyplot on the Agg backend, imported on first use."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -23,7 +24,8 @@ def pyplot() -> Any:
 
 def draw_trajectories(ax: Any, obstacles: np.ndarray, paths: list[np.ndarray], upto: int,
                       targets: np.ndarray | None = None, title: str = "") -> None:
-    """Map (obstacles dark), each robot's path up to step ``upto``, start o, end >."""
+    """Map (obstacles dark, targets x), each robot's path up to step ``upto``: start a circle,
+    end a square."""
     h, w = obstacles.shape
     ax.imshow(obstacles, cmap="Greys", vmin=0, vmax=1.4, origin="upper", extent=(-0.5, w - 0.5, h - 0.5, -0.5))
     colours = pyplot().get_cmap("tab10")
@@ -43,6 +45,7 @@ def draw_trajectories(ax: Any, obstacles: np.ndarray, paths: list[np.ndarray], u
 
 
 def draw_activity(fig: Any, ax: Any, Q: np.ndarray, title: str, vmin: float = -0.5, vmax: float = 0.4) -> None:
+    """A BIN activity heatmap on the fixed scale [-D, B] (the default BIN), so figures compare."""
     im = ax.imshow(Q, cmap="viridis", vmin=vmin, vmax=vmax, origin="upper")
     fig.colorbar(im, ax=ax, fraction=0.046, pad=0.04, label="activity Q")
     ax.set_title(title)
@@ -50,7 +53,8 @@ def draw_activity(fig: Any, ax: Any, Q: np.ndarray, title: str, vmin: float = -0
 
 def plot_fig5(obstacles: np.ndarray, paths: list[np.ndarray], snapshots: dict[int, np.ndarray],
               out: str | Path, targets: np.ndarray | None = None, title: str = "") -> Path:
-    """Fig. 5: activity and trajectories at an early step and at the end."""
+    """Fig. 5: activity (from ``snapshots``, step -> Q) and trajectories at step 10 (or the end,
+    if sooner) and at the end; returns the file written."""
     plt = pyplot()
     final = len(paths[0]) - 1 if paths else 0
     early = min(10, final)

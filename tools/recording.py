@@ -1,41 +1,38 @@
-"""The recording format (MCAP) and a reader that also copes with killed, truncated files.
+"""Reading a binswarm recording, and the one index of it that analyse, export and replay share.
 
-Layout written by tools/recorder.py:
-* one channel per key expression: topic = the key, message encoding ``msgpack``, schemaless
-  (schema id 0), channel metadata ``{"zenoh.key": key, "binswarm.kind": "sample"|"liveliness"}``;
-* a sample's data is the payload exactly as it travelled (the protocol envelope); a liveliness
-  change is ``msgpack({"alive": bool})`` on the token's key;
-* log_time = receive time (ns), publish_time = the Zenoh timestamp (ns) or the envelope's ``t``,
-  sequence = per-channel counter;
-* metadata ``binswarm.run`` (string values: run, version, command, seed, algorithm, map, robots,
-  steps, targets, params (JSON), starts (JSON), secret (hex: the run's signing key, so readers can
-  tell the run's own messages from spoofs)) and the map as attachment ``map.map`` (MovingAI text);
-* zstd chunks, closed every 0.5 s or 200 messages, so a SIGKILL loses well under a second.
+The file layout is defined beside the recorder, in swarm/net/recording_format.py. The reader
+also takes a file whose recorder was killed (no footer or index, a torn last chunk: everything
+before the tear is read) and a run recorded in several segments (read as one, in log-time order).
+
+:class:`RunIndex` walks the records once. Every sample is decoded and validated (its signature
+too when the run has a secret); the valid ones are filed per step -- the step event, the
+observations per robot, the tokens per receiving robot, the moves per robot, the state the world
+served -- and the bus accounting is kept on the way: records and bytes per key, samples that did
+not validate, and per sender the envelope sequence numbers, so gaps and duplicates can be found.
 """
 
 from __future__ import annotations
 
 import json
 import logging
+from collections import Counter
 from collections.abc import Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, Generic, TypeVar
 
-import msgpack
 from mcap.reader import make_reader
+from mcap.records import Attachment, Channel, Message, Metadata
 from mcap.stream_reader import StreamReader
 
 from swarm.net import protocol as P
+from swarm.net.recording_format import (KIND_LIVELINESS, KIND_SAMPLE, MAP_ATTACHMENT, RUN_METADATA, channel_kind,
+                                        liveliness_alive, segment_path)
 from world.maps import GridMap, parse_map
 
 log = logging.getLogger(__name__)
 
-MESSAGE_ENCODING = "msgpack"
-RUN_METADATA = "binswarm.run"
-MAP_ATTACHMENT = "map.map"
-KIND_SAMPLE = "sample"
-KIND_LIVELINESS = "liveliness"
+M = TypeVar("M")
 
 
 class RecordingError(ValueError):
@@ -100,19 +97,165 @@ class Recording:
     def liveliness(self) -> Iterator[tuple[Record, bool]]:
         for rec in self.records:
             if rec.kind == KIND_LIVELINESS:
-                try:
-                    yield rec, bool(msgpack.unpackb(rec.data).get("alive"))
-                except Exception:
-                    continue
+                alive = liveliness_alive(rec.data)
+                if alive is not None:
+                    yield rec, alive
 
 
-def _channel_kind(channel: Any) -> str:
-    return (channel.metadata or {}).get("binswarm.kind", KIND_SAMPLE)
+# ------------------------------------------------------------------------------ the index
 
+@dataclass(frozen=True)
+class Logged(Generic[M]):
+    """A valid message as recorded: when the recorder got it and its sender's sequence number."""
+
+    log_time: int
+    seq: int
+    msg: M
+
+
+@dataclass
+class StepIndex:
+    """What the recording holds about one step. Each slot keeps the first copy recorded: a later
+    one is a resend (a restarted world announces its step again, the world serves on a key of its
+    own an observation that the robot may also have published)."""
+
+    step: int
+    event: Logged[P.StepMsg] | None = None
+    observations: dict[int, P.ObservationMsg] = field(default_factory=dict)  # robot -> its own or the served one
+    tokens: dict[int, P.TokenMsg] = field(default_factory=dict)               # receiving robot -> token
+    moves: dict[int, Logged[P.MoveMsg]] = field(default_factory=dict)         # robot -> its move
+    state: P.StateMsg | None = None  # the state the world served to robots that resynchronised
+
+    def add(self, log_time: int, env: P.Envelope) -> None:
+        m = env.msg
+        if isinstance(m, P.StepMsg):
+            if self.event is None:
+                self.event = Logged(log_time, env.seq, m)
+        elif isinstance(m, P.ObservationMsg):
+            self.observations.setdefault(m.robot, m)
+        elif isinstance(m, P.TokenMsg):
+            self.tokens.setdefault(m.to, m)
+        elif isinstance(m, P.MoveMsg):
+            self.moves.setdefault(m.robot, Logged(log_time, env.seq, m))
+        elif isinstance(m, P.StateMsg) and self.state is None:
+            self.state = m
+
+
+#: the messages that belong to one step (they carry ``step``)
+STEP_MESSAGES = (P.StepMsg, P.ObservationMsg, P.TokenMsg, P.MoveMsg, P.StateMsg)
+
+
+@dataclass
+class TopicStats:
+    """Every record on one key, valid or not (the key order of its JSON form is fixed)."""
+
+    kind: str
+    count: int = 0
+    bytes: int = 0
+    invalid: int = 0  # samples that did not validate
+
+    def as_dict(self) -> dict[str, Any]:
+        return {"kind": self.kind, "count": self.count, "bytes": self.bytes, "invalid": self.invalid}
+
+
+@dataclass
+class RunIndex:
+    """A recording filed by step, plus its bus accounting; build it with :meth:`of`."""
+
+    steps: dict[int, StepIndex] = field(default_factory=dict)          # step -> what was recorded of it
+    done: Logged[P.DoneMsg] | None = None                               # the first run result
+    liveliness: list[tuple[int, str, bool]] = field(default_factory=list)  # (log_time, key, alive)
+    topics: dict[str, TopicStats] = field(default_factory=dict)         # key -> its records, in first-seen order
+    kinds: Counter[str] = field(default_factory=Counter)                # valid messages per kind
+    sender_seqs: dict[str, list[int]] = field(default_factory=dict)     # sender -> seq of each of its envelopes
+    unattributed: Counter[str] = field(default_factory=Counter)         # samples of no sender, per reason
+    first_time: int | None = None                                       # log times of the first and last record
+    last_time: int | None = None
+
+    @classmethod
+    def of(cls, rec: Recording) -> RunIndex:
+        index = cls()
+        limits, secret = rec.limits(), rec.secret
+        for r in rec.records:
+            index._count(r)
+            if r.kind == KIND_SAMPLE:
+                index._add_sample(r, rec.run, limits, secret)
+            elif r.kind == KIND_LIVELINESS:
+                alive = liveliness_alive(r.data)
+                if alive is not None:
+                    index.liveliness.append((r.log_time, r.topic, alive))
+        return index
+
+    def _count(self, r: Record) -> None:
+        t = self.topics.setdefault(r.topic, TopicStats(r.kind))
+        t.count += 1
+        t.bytes += len(r.data)
+        self.first_time = r.log_time if self.first_time is None else min(self.first_time, r.log_time)
+        self.last_time = r.log_time if self.last_time is None else max(self.last_time, r.log_time)
+
+    def _add_sample(self, r: Record, run: str, limits: P.Limits, secret: bytes | None) -> None:
+        try:
+            env = P.decode(r.data, run, r.topic, limits, secret=secret)
+        except P.ProtocolError:
+            self.topics[r.topic].invalid += 1
+            self._attribute(sender_of_invalid(r.data, run, secret))
+            return
+        self.kinds[env.kind] += 1
+        self._attribute((env.sender, env.seq))
+        if isinstance(env.msg, STEP_MESSAGES):
+            self.steps.setdefault(env.msg.step, StepIndex(env.msg.step)).add(r.log_time, env)
+        elif isinstance(env.msg, P.DoneMsg) and self.done is None:
+            self.done = Logged(r.log_time, env.seq, env.msg)
+
+    def _attribute(self, sender: tuple[str, int] | str) -> None:
+        if isinstance(sender, str):
+            self.unattributed[sender] += 1
+        else:
+            self.sender_seqs.setdefault(sender[0], []).append(sender[1])
+
+    def events(self) -> dict[int, Logged[P.StepMsg]]:
+        """Step -> its step event, for the steps whose event was recorded."""
+        return {k: s.event for k, s in self.steps.items() if s.event is not None}
+
+    def contiguous_events(self) -> list[Logged[P.StepMsg]]:
+        """The step events of steps 0, 1, ... up to the first one missing."""
+        out: list[Logged[P.StepMsg]] = []
+        while (s := self.steps.get(len(out))) is not None and s.event is not None:
+            out.append(s.event)
+        return out
+
+
+def sender_of_invalid(data: bytes, run: str, secret: bytes | None) -> tuple[str, int] | str:
+    """(sender, seq) of a sample that did not validate but is still an envelope of the run (signed
+    by it, when it has a secret), else why it counts for no sender. Read from the raw envelope, so
+    that an invalid message of a sender still shows in its sequence."""
+    try:
+        raw = P.unpack_envelope(data)
+    except P.ProtocolError:
+        return "not_an_envelope"
+    if raw.get("run") != run:
+        return "foreign_run"
+    if secret is not None and not _is_signed_by(raw, secret):
+        return "unsigned_or_forged"
+    sender, seq = raw.get("sender"), raw.get("seq")
+    if not isinstance(sender, str) or isinstance(seq, bool) or not isinstance(seq, int) or seq < 0:
+        return "no_sender_or_seq"
+    return sender, seq
+
+
+def _is_signed_by(raw: dict, secret: bytes) -> bool:
+    try:
+        P.check_mac(dict(raw), secret)  # check_mac takes the MAC out of the dict it is given
+        return True
+    except P.ProtocolError:
+        return False
+
+
+# ------------------------------------------------------------------------------ reading
 
 def _read_finished(f) -> tuple[list[Record], dict, str | None]:
     reader = make_reader(f)
-    records = [Record(ch.topic, _channel_kind(ch), m.log_time, m.publish_time, m.sequence, m.data)
+    records = [Record(ch.topic, channel_kind(ch.metadata), m.log_time, m.publish_time, m.sequence, m.data)
                for _, ch, m in reader.iter_messages(log_time_order=True)]
     meta: dict[str, str] = {}
     for m in reader.iter_metadata():
@@ -127,8 +270,6 @@ def _read_finished(f) -> tuple[list[Record], dict, str | None]:
 
 def _read_stream(f) -> tuple[list[Record], dict, str | None, bool]:
     """Everything up to a torn record (a killed writer leaves no footer or index)."""
-    from mcap.records import Attachment, Channel, Message, Metadata
-
     channels: dict[int, Any] = {}
     records: list[Record] = []
     meta: dict[str, str] = {}
@@ -140,7 +281,8 @@ def _read_stream(f) -> tuple[list[Record], dict, str | None, bool]:
                 channels[r.id] = r
             elif isinstance(r, Message) and r.channel_id in channels:
                 ch = channels[r.channel_id]
-                records.append(Record(ch.topic, _channel_kind(ch), r.log_time, r.publish_time, r.sequence, r.data))
+                records.append(Record(ch.topic, channel_kind(ch.metadata), r.log_time, r.publish_time, r.sequence,
+                                      r.data))
             elif isinstance(r, Metadata) and r.name == RUN_METADATA:
                 meta.update(r.metadata)
             elif isinstance(r, Attachment) and r.name == MAP_ATTACHMENT:
@@ -154,15 +296,10 @@ def _read_stream(f) -> tuple[list[Record], dict, str | None, bool]:
 
 def segment_paths(path: str | Path) -> list[Path]:
     """A recording and its continuation segments (``run.mcap``, ``run.1.mcap``, ``run.2.mcap`` …)."""
-    path = Path(path)
-    out = [path]
-    k = 1
-    while True:
-        nxt = path.with_name(f"{path.stem}.{k}{path.suffix}")
-        if not nxt.exists():
-            return out
+    out = [Path(path)]
+    while (nxt := segment_path(path, len(out))).exists():
         out.append(nxt)
-        k += 1
+    return out
 
 
 def read_one(path: Path) -> Recording:

@@ -11,27 +11,29 @@
   a token rebuilt as it did (:func:`swarm.net.robot.token_around`). A robot that made no move the
   step before resynchronised: it plans on the state the world served (recorded, as every served
   reply is) and, if its process was restarted (its messages' sequence numbers start again), with
-  an empty planner memory.
+  an empty planner memory. The inputs come from :class:`tools.recording.RunIndex` (the first
+  recorded copy of each message).
 """
 
 from __future__ import annotations
 
 import logging
 import time
-from collections import defaultdict
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
-from swarm.net import protocol as P
 from swarm.core.belief import Belief
 from swarm.core.cooperation import Token, decision_order
 from swarm.core.geometry import heading_of
-from swarm.planners import DecisionContext, make_planner, take_turn
-from swarm.planners.base import config_from_dict
+from swarm.net import protocol as P
+from swarm.net.recording_format import KIND_LIVELINESS, liveliness_alive
 from swarm.net.robot import observation_of, resynced, token_around, token_from_msg, token_to_msg
-from tools.recording import KIND_LIVELINESS, Recording, RecordingError, read_recording
+from swarm.net.transport import free_port, open_session
+from swarm.planners import DecisionContext, make_planner, take_turn
+from swarm.planners.config import config_from_dict
+from tools.recording import Recording, RecordingError, RunIndex, StepIndex, read_recording
 
 log = logging.getLogger(__name__)
 
@@ -49,34 +51,6 @@ class Verification:
         return self.decisions > 0 and not self.mismatches
 
 
-@dataclass
-class StepInputs:
-    event: P.StepMsg | None = None
-    obs: dict[int, P.ObservationMsg] = field(default_factory=dict)
-    tokens: dict[int, P.TokenMsg] = field(default_factory=dict)
-    moves: dict[int, P.MoveMsg] = field(default_factory=dict)
-    move_seq: dict[int, int] = field(default_factory=dict)  # the sender's sequence number of each move
-    state: P.StateMsg | None = None  # the state the world served to a robot that resynchronised
-
-
-def index_by_step(rec: Recording) -> dict[int, StepInputs]:
-    steps: dict[int, StepInputs] = defaultdict(StepInputs)
-    for _, env in rec.envelopes():
-        m = env.msg
-        if isinstance(m, P.StepMsg):
-            steps[m.step].event = m
-        elif isinstance(m, P.StateMsg):
-            steps[m.step].state = m
-        elif isinstance(m, P.ObservationMsg):
-            steps[m.step].obs[m.robot] = m
-        elif isinstance(m, P.TokenMsg):
-            steps[m.step].tokens[m.to] = m
-        elif isinstance(m, P.MoveMsg):
-            steps[m.step].moves[m.robot] = m
-            steps[m.step].move_seq[m.robot] = env.seq
-    return dict(steps)
-
-
 def tokens_equal(a: P.TokenMsg, b: P.TokenMsg) -> str | None:
     """None when equal, else which part differs."""
     for name in ("order", "decided", "planned", "vbin_q", "vbin_searched", "extra"):
@@ -88,7 +62,7 @@ def tokens_equal(a: P.TokenMsg, b: P.TokenMsg) -> str | None:
     return None
 
 
-def token_gone_around(k: int, order: list[int], idx: int, move: P.MoveMsg, inputs: StepInputs,
+def token_gone_around(k: int, order: list[int], idx: int, move: P.MoveMsg, inputs: StepIndex,
                       shape: tuple[int, int], lo: float, hi: float) -> Token | str:
     """The token robot ``order[idx]`` planned on when the chain went around ``move.around`` (as
     RobotProcess.take_over built it: the input of the first of them, the kept moves), or what is
@@ -103,7 +77,7 @@ def token_gone_around(k: int, order: list[int], idx: int, move: P.MoveMsg, input
             return f"no token recorded for robot {first}, whose input robot {me} planned on"
     if not set(move.kept) <= set(inputs.moves):
         return f"robot {me} kept clear of the moves of {move.kept}, not all recorded"
-    return token_around(k, order, held, move.around, {i: inputs.moves[i] for i in move.kept}, shape, lo, hi)
+    return token_around(k, order, held, move.around, {i: inputs.moves[i].msg for i in move.kept}, shape, lo, hi)
 
 
 def verify(rec: Recording) -> Verification:
@@ -121,13 +95,13 @@ def verify(rec: Recording) -> Verification:
     prev: list[tuple[int, int] | None] = [None] * n
     lo, hi = -config.bin.D, config.bin.B
     out = Verification()
-    steps = index_by_step(rec)
+    steps = RunIndex.of(rec).steps
     last_decided: dict[int, int] = {}  # robot -> the last step it made a move
     for k in sorted(steps):
         inputs = steps[k]
-        ev = inputs.event
-        if ev is None or ev.final:
+        if inputs.event is None or inputs.event.msg.final:
             continue
+        ev = inputs.event.msg
         positions = np.array(ev.positions, dtype=np.int64)
         alive = np.array(ev.alive, bool)
         for i in range(n):
@@ -140,26 +114,27 @@ def verify(rec: Recording) -> Verification:
         if rec.truncated and set(live) - set(inputs.moves):
             out.unverified_tail = k  # the recording was cut inside this step
             break
-        if set(live) - set(inputs.obs):
-            out.mismatches.append(f"step {k}: observations missing for robots {sorted(set(live) - set(inputs.obs))}")
+        unseen = sorted(set(live) - set(inputs.observations))
+        if unseen:
+            out.mismatches.append(f"step {k}: observations missing for robots {unseen}")
             continue
         for i in live:
             for j in live:
-                beliefs[i].apply(observation_of(inputs.obs[j]))
+                beliefs[i].apply(observation_of(inputs.observations[j]))
             beliefs[i].update_bin()
         order = decision_order(positions, seed, k, alive)
         for idx, r in enumerate(order):
-            move = inputs.moves.get(r)
-            if move is None:  # it never decided (it died or froze): the chain went around it
+            if r not in inputs.moves:  # it never decided (it died or froze): the chain went around it
                 out.skipped.append((k, r))
                 continue
+            move = inputs.moves[r].msg
             if k > 0 and last_decided.get(r) != k - 1:
                 # it made no move the step before (frozen, counted out, restarted): it resynchronised
                 if inputs.state is None:
                     out.mismatches.append(f"step {k}: robot {r} resynchronised, but no state was recorded")
                     continue
                 beliefs[r], headings[r] = resynced(inputs.state, r, shape, config.bin)
-                if r in last_decided and inputs.move_seq[r] <= steps[last_decided[r]].move_seq[r]:
+                if r in last_decided and inputs.moves[r].seq <= steps[last_decided[r]].moves[r].seq:
                     memory[r] = {}  # its messages count from 0 again: a new process, what the planner kept is gone
             last_decided[r] = k
             if move.around:
@@ -181,8 +156,9 @@ def verify(rec: Recording) -> Verification:
             ctx = DecisionContext(r, k, seed, positions, beliefs[r], headings[r], memory[r], budget)
             decision = take_turn(planner, ctx, token)
             out.decisions += 1
-            if move.cell != decision.next_cell(here) or [tuple(c) for c in move.path] != list(decision.path):
-                out.mismatches.append(f"step {k}: robot {r} recorded {move.cell}, the core decides {decision.next_cell(here)}")
+            decided = decision.next_cell(here)
+            if move.cell != decided or [tuple(c) for c in move.path] != list(decision.path):
+                out.mismatches.append(f"step {k}: robot {r} recorded {move.cell}, the core decides {decided}")
             if idx + 1 < len(order):
                 succ = order[idx + 1]
                 recorded = inputs.tokens.get(succ)
@@ -196,8 +172,6 @@ def verify(rec: Recording) -> Verification:
 
 def publish(rec: Recording, speed: float, listen: str | None, wait_s: float) -> int:
     """Re-publish the recording on a router of our own; returns the number of samples sent."""
-    from swarm.net.transport import free_port, open_session
-
     endpoint = listen or f"tcp/127.0.0.1:{free_port()}"
     session = open_session("router", listen=[endpoint])
     log.warning("replaying run %s on %s (subscribe to %s)", rec.run, endpoint, P.key_all(rec.run))
@@ -214,12 +188,10 @@ def publish(rec: Recording, speed: float, listen: str | None, wait_s: float) -> 
                 if delay > 0:
                     time.sleep(delay)
             if r.kind == KIND_LIVELINESS:
-                import msgpack
-
-                alive = bool(msgpack.unpackb(r.data).get("alive"))
-                if alive and r.topic not in tokens:
+                alive = liveliness_alive(r.data)  # None: an unreadable change, left out
+                if alive is True and r.topic not in tokens:
                     tokens[r.topic] = session.liveliness().declare_token(r.topic)
-                elif not alive and r.topic in tokens:
+                elif alive is False and r.topic in tokens:
                     tokens.pop(r.topic).undeclare()
             else:
                 session.put(r.topic, r.data)

@@ -1,1 +1,3 @@
-"""Ground truth of the search area: maps (``world.maps``) and, beside them, the world model."""
+"""Ground truth of the search area: maps (``world.maps``), the world model that senses and
+arbitrates (``world.model``) and the scenario a run starts from (``world.scenario``).
+Conventions: docs/conventions.md."""

@@ -1,9 +1,10 @@
 """Grid maps: MovingAI reader/writer, the reproducible "complex obstacle" generator, placement.
 
-Conventions (SPEC §1, §6): a map is H rows x W columns, indexed ``(row, col)``, row 0 at the
-top; ``True`` in :attr:`GridMap.obstacles` marks an obstacle.  Robots move between 8-connected
-cells with corner cutting allowed, so every connectivity question here uses plain
-8-connectivity, and a robot's sensor sees the 3x3 window around its cell.
+Conventions: a map is H rows x W columns, indexed ``(row, col)``, row 0 at the top; ``True`` in
+:attr:`GridMap.obstacles` marks an obstacle.  Robots move between 8-connected cells with corner
+cutting allowed, so every connectivity question here uses plain 8-connectivity (answered by the
+breadth-first search of :mod:`swarm.core.grid`), and a robot's sensor sees the 3x3 window around
+its cell.
 
 Generated maps are named ``random:WxH`` or ``random:WxH:seed=S`` and are rebuilt from that
 name alone: the generator draws only from ``numpy.random.default_rng([seed, W, H, 1])``.
@@ -25,6 +26,7 @@ from pathlib import Path
 import numpy as np
 
 from swarm.core.geometry import dilate
+from swarm.core.grid import reachable
 
 log = logging.getLogger(__name__)
 
@@ -40,7 +42,7 @@ MAX_RANDOM_SIDE = 2000
 _RANDOM_SPEC = re.compile(r"random:(\d+)x(\d+)(?::seed=(\d+))?", re.ASCII)
 
 #: The paper's Section V-A start cells as (row, col); every generated 20x20 map keeps them free
-#: so that the default scenario (SPEC §6) can start there whatever the seed.
+#: so that the default scenario (20x20, 4 robots at these cells) can start there whatever the seed.
 DEFAULT_STARTS_20x20: tuple[tuple[int, int], ...] = ((7, 1), (12, 1), (5, 12), (19, 12))
 
 #: Obstacle share of a generated map: the target is drawn uniformly from this range.
@@ -303,25 +305,6 @@ def load_map(spec: str | os.PathLike[str]) -> GridMap:
 # --------------------------------------------------------------------------- masks
 
 
-def _flood(free: np.ndarray, seeds: np.ndarray, targets: np.ndarray | None = None) -> np.ndarray:
-    """8-connected flood fill of ``free`` from ``seeds``; stops early once ``targets`` are in.
-
-    Iterated dilation instead of a Python BFS: each pass is a few whole-array numpy operations,
-    which is far cheaper than per-cell Python for the grid sizes used here.
-    """
-    reached = seeds & free
-    count = int(np.count_nonzero(reached))
-    while True:
-        grown = dilate(reached)
-        grown &= free
-        grown_count = int(np.count_nonzero(grown))
-        if grown_count == count:
-            return grown
-        reached, count = grown, grown_count
-        if targets is not None and not (targets & ~reached).any():
-            return reached
-
-
 def _cells_array(cells: Iterable[Sequence[int]] | np.ndarray, grid: GridMap, what: str) -> np.ndarray:
     """Validate a list of (row, col) cells against the map bounds."""
     array = np.asarray(cells, dtype=np.int64).reshape(-1, 2)
@@ -335,8 +318,8 @@ def _cells_array(cells: Iterable[Sequence[int]] | np.ndarray, grid: GridMap, wha
 def reachable_mask(grid: GridMap, starts: np.ndarray | Sequence[Sequence[int]]) -> np.ndarray:
     """Bool (H, W): free cells 8-connected (corner cutting allowed) to any of ``starts``.
 
-    This is the denominator of free coverage (SPEC §1).  A start on an obstacle is a caller
-    bug, so it raises instead of silently reaching nothing.
+    This is the denominator of free coverage (free cells no robot can reach are not counted).
+    A start on an obstacle is a caller bug, so it raises instead of silently reaching nothing.
     """
     cells = _cells_array(starts, grid, "start")
     on_obstacle = grid.obstacles[cells[:, 0], cells[:, 1]]
@@ -345,7 +328,7 @@ def reachable_mask(grid: GridMap, starts: np.ndarray | Sequence[Sequence[int]]) 
         raise ValueError(f"start cell ({row}, {col}) is an obstacle in {grid.source}")
     seeds = np.zeros(grid.obstacles.shape, dtype=bool)
     seeds[cells[:, 0], cells[:, 1]] = True
-    return _flood(~grid.obstacles, seeds)
+    return reachable(~grid.obstacles, seeds)
 
 
 def coverable_mask(grid: GridMap) -> np.ndarray:
@@ -517,7 +500,7 @@ class _ObstacleBuilder:
             return False  # the shape would swallow the last free cells
         seed = np.zeros_like(free)
         seed.flat[int(np.flatnonzero(border)[0])] = True
-        reached = _flood(free, seed, targets=border)
+        reached = reachable(free, seed, targets=border)
         return not (border & ~reached).any()
 
 

@@ -18,11 +18,16 @@ Cell = tuple[int, int]
 
 @dataclass
 class Arbitration:
+    """The outcome of one step's moves."""
+
     positions: np.ndarray  # (N, 2) cells after the step
     refused: list[tuple[int, str]]  # (robot, reason) for every refused move
 
 
 class World:
+    """The true map, the targets and the robots' positions; senses for the robots and
+    arbitrates their moves (docs/conventions.md#robots-and-moves, #sensing)."""
+
     def __init__(self, obstacles: np.ndarray, targets: np.ndarray, starts: np.ndarray) -> None:
         self.obstacles = np.asarray(obstacles, bool)
         self.targets = np.asarray(targets, dtype=np.int64).reshape(-1, 2)
@@ -73,6 +78,7 @@ class World:
         return [self.sense(i, step) for i in range(len(self.positions)) if self.alive[i]]
 
     def coverage(self) -> float:
+        """Searched cells (obstacles included) over all H*W cells: the paper's S_searched/S_Area."""
         return float(self.searched.sum()) / self.searched.size
 
     def arbitrate(self, proposed: dict[int, Cell]) -> Arbitration:

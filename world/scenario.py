@@ -1,7 +1,8 @@
 """A run's inputs resolved from user options: map, starts, targets, step budget, seed.
 
 Everything is reproducible from (map spec, robots, seed, starts, targets): a generated map from
-its name, default starts and targets from seeded draws that no robot's decisions consume.
+its name, default starts and targets from seeded draws that no robot's decisions consume. The
+options and their defaults: docs/conventions.md#scenario-options-and-defaults.
 """
 
 from __future__ import annotations
@@ -23,6 +24,8 @@ class ScenarioError(ValueError):
 
 @dataclass(frozen=True)
 class Scenario:
+    """A resolved run setting; robot K starts at ``starts[K]``."""
+
     grid: GridMap
     starts: np.ndarray  # (N, 2)
     targets: np.ndarray  # (T, 2)
@@ -76,6 +79,7 @@ def largest_component(grid: GridMap) -> np.ndarray:
 
 
 def validate_starts(grid: GridMap, starts: np.ndarray) -> None:
+    """Given starts must be inside the map, free and distinct (else one-line ScenarioError)."""
     h, w = grid.obstacles.shape
     seen: set[tuple[int, int]] = set()
     for i, (r, c) in enumerate(starts):
@@ -90,6 +94,7 @@ def validate_starts(grid: GridMap, starts: np.ndarray) -> None:
 
 
 def draw_cells(mask: np.ndarray, n: int, rng: np.random.Generator) -> np.ndarray:
+    """``n`` distinct cells of ``mask`` (row-major candidates, drawn without replacement)."""
     cells = np.argwhere(mask)
     pick = rng.choice(len(cells), size=n, replace=False)
     return cells[pick]
@@ -98,7 +103,12 @@ def draw_cells(mask: np.ndarray, n: int, rng: np.random.Generator) -> np.ndarray
 def build_scenario(map_spec: str = DEFAULT_MAP, robots: int | None = None, steps: int | None = None,
                    seed: int = 0, starts: str | np.ndarray | None = None,
                    targets: int | None = None, grid: GridMap | None = None) -> Scenario:
-    """Resolve options into a Scenario, or raise ScenarioError/MapError with one clear line."""
+    """Resolve options into a Scenario, or raise ScenarioError/MapError with one clear line.
+
+    Default starts: the paper's cells on the default map with 4 robots, else distinct cells of
+    the largest free region (``Purpose.STARTS``); targets: distinct free cells
+    (``Purpose.TARGETS``), both drawn at step -1 by robot -1.
+    """
     if seed < 0:
         raise ScenarioError(f"--seed must be >= 0, got {seed}")
     if grid is None:

@@ -1,7 +1,8 @@
 """What one robot knows: which cells are searched, which are known obstacles, and its BIN.
 
-Every robot keeps its own copy; under full sharing of observations (SPEC §1) the copies are
-identical, which is what lets the distributed swarm reproduce the lockstep simulator exactly.
+Every robot keeps its own copy; since every robot's copy receives every robot's observations
+before the next decision (docs/conventions.md#shared-information), the copies are identical,
+which is what lets the distributed swarm reproduce the lockstep simulator exactly.
 """
 
 from __future__ import annotations
@@ -27,6 +28,9 @@ class Observation:
 
 @dataclass
 class Belief:
+    """One robot's map: searched cells, known obstacles (only searched cells can be known) and
+    the BIN activity they drive."""
+
     searched: np.ndarray  # bool (H, W)
     obstacle: np.ndarray  # bool (H, W): known obstacles
     Q: np.ndarray  # float (H, W): BIN activity
@@ -52,6 +56,7 @@ class Belief:
         self.obstacle[rs, cs] = window
 
     def rho(self) -> np.ndarray:
+        """The BIN's external input (eq. 6) for this map."""
         return external_input(self.searched, self.obstacle, self.params.C)
 
     def update_bin(self) -> None:

@@ -1,25 +1,25 @@
 """The bioinspired neural network (BIN): the shunting equation (4) over the grid map.
 
-Each cell is a neuron with activity Q in [-D, B]. External input rho follows eq. (6) with the
-meaning fixed by SPEC §1: unsearched -> +C, searched free -> 0, searched obstacle -> -C.
+Each cell is a neuron with activity Q in [-D, B]. External input rho follows eq. (6):
+unsearched -> +C, searched free -> 0, searched obstacle -> -C
+(docs/conventions.md#grid-and-cell-states).
 Excitation spreads through the 8-neighbour lateral weights W_ij = alpha / |e_i - e_j|, so
 unsearched regions attract globally while obstacles repel only locally.
 
-The paper gives no integration step. Forward Euler with dt = 1 overshoots (C = 2 against
-A = 0.2), so by default each robot step integrates ``time`` units of BIN time in ``substeps``
-sub-steps with the *exact* solution of eq. (4) while the neighbour input is frozen over the
-sub-step. With E = [rho]+ + sum W [Q_j]+ and I = [rho]- frozen, eq. (4) is linear in Q:
+The paper gives no integration step, and forward Euler with dt = 1 overshoots (C = 2 against
+A = 0.2). So each robot step integrates ``time`` units of BIN time in ``substeps`` sub-steps
+with the *exact* solution of eq. (4) while the neighbour input is frozen over the sub-step.
+With E = [rho]+ + sum W [Q_j]+ and I = [rho]- frozen, eq. (4) is linear in Q:
 
     dQ/dt = -(A + E + I) Q + (B E - D I)
 
 whose solution relaxes exponentially towards Q* = (B E - D I) / (A + E + I). Q* is a convex
 combination of B, -D and 0, so Q stays in [-D, B] by construction, whatever the step size.
 
-Default: 20 units of BIN time per robot step (4/A) in 4 exact sub-steps of 1/A each. Measured
-with `swarm bench` (50 trials per row, proposed vs dmpc): 5 units left the activity too local;
-10 units gave the proposed method its widest lead on 20x20 (95.2 vs 92.7 % at N = 4) but fell
-behind plain DMPC on 40x20 (92.4 vs 93.5 %, 100 trials); 20 units keeps proposed > dmpc > bin on
-every row of Tables III and IV. Sub-steps of 1/A cost little and change nothing measurable.
+Default: 20 units of BIN time per robot step (4/A) in 4 exact sub-steps of 1/A each. Less time
+keeps the activity local, and the global pull of unsearched areas -- the point of the model --
+is lost. The choice changes results, so time, sub-steps and scheme are parameters
+(docs/conventions.md#the-bin).
 """
 
 from __future__ import annotations
@@ -39,7 +39,8 @@ NEIGHBOUR_OFFSETS: tuple[tuple[int, int], ...] = (
 
 @dataclass(frozen=True)
 class BinParams:
-    """Constants of eqs. (4)-(6) (the paper's values) and the integration choice (SPEC §2)."""
+    """Constants of eqs. (4)-(6) (the paper's values) and the integration choice: BIN ``time``
+    per robot step, in ``substeps`` sub-steps of ``scheme`` (docs/conventions.md#the-bin)."""
 
     A: float = 0.2
     B: float = 0.4

@@ -1,15 +1,16 @@
 """The collaborative decision mechanism (Algorithms 3-4): the order, the token, the VBIN.
 
-Each step the robots decide one after another. The order (SPEC §4) starts with a robot drawn
-from (seed, step) and continues nearest-neighbour, so every robot derives the same order from
-the shared positions without a round of messages. A :class:`Token` travels down the order. It
+Each step the robots decide one after another. The order starts with a robot drawn from
+(seed, step) and continues nearest-neighbour, so every robot derives the same order from the
+shared positions without a round of messages. A :class:`Token` travels down the order. It
 carries what earlier robots decided: their next cells (so nobody collides or swaps), their
-planned paths O(R_m), and -- for the proposed method -- the virtual BIN.
+planned paths O(R_m), and -- for the proposed method -- the virtual BIN
+(docs/conventions.md#decision-order-and-the-vbin).
 
-Move legality (SPEC §1): a robot may not enter a known obstacle, leave the map, take the next
-cell of a robot earlier in the order, or enter the *current* cell of a robot later in the order.
-The last rule is conservative -- a later robot might be boxed in and have to stay -- and it also
-makes swaps impossible, so the chain never needs to backtrack.
+Move legality (docs/conventions.md#robots-and-moves): a robot may not enter a known obstacle,
+leave the map, take the next cell of a robot earlier in the order, or enter the *current* cell
+of a robot later in the order. The last rule is conservative -- a later robot might be boxed in
+and have to stay -- and it also makes swaps impossible, so the chain never needs to backtrack.
 """
 
 from __future__ import annotations
@@ -51,9 +52,9 @@ def decision_order(positions: np.ndarray, seed: int, step: int, alive: np.ndarra
 
 @lru_cache(maxsize=4096)
 def first_in_order(seed: int, step: int, count: int) -> int:
-    """Algorithm 4's seeded random first robot: its place among the ``count`` ids to order (cached:
-    every robot of a step and every rehearsal of a plan ask for the same draw, and making a
-    generator costs ~20 us)."""
+    """Algorithm 4's seeded random first robot: its place among the ``count`` ids to order.
+    Cached: every robot of a step and every rehearsal of a plan ask for the same draw, and
+    making a generator is not free."""
     return int(rng_for(seed, step, -1, Purpose.ORDER).integers(count))
 
 
@@ -70,6 +71,7 @@ class Token:
     extra: dict[str, Any] = field(default_factory=dict)  # planner-specific (e.g. frontier goals)
 
     def reserved_mask(self, shape: tuple[int, int]) -> np.ndarray:
+        """O(R_m) as a bool grid: the cells of the paths planned so far this step."""
         mask = np.zeros(shape, bool)
         for r, c in self.planned:
             if 0 <= r < shape[0] and 0 <= c < shape[1]:
@@ -116,6 +118,7 @@ def update_vbin(token: Token, belief: Belief, path: tuple[Cell, ...]) -> None:
 
 
 def record_decision(token: Token, robot: int, next_cell: Cell, path: tuple[Cell, ...]) -> None:
+    """Write a robot's next cell and planned path into the token for the robots after it."""
     token.decided[robot] = next_cell
     token.planned.extend(path)
 

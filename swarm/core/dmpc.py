@@ -6,11 +6,12 @@ cells each predicted step sweeps for the first time, and the turn cost J2. Per d
 (2L+3)^2 patch of activity around the robot is gathered, so a decision costs a few small numpy
 operations whatever the map size.
 
-Re-sweeping (SPEC §3). Eq. (20) read literally rewards the same rich window again at every
-predicted step, so a robot would rather hover beside unsearched cells than sweep them. Here a
-window cell counts in J1 only at the first predicted step whose window contains it; a cell
-swept earlier in the same sequence contributes 0 afterwards, as if already searched (it is,
-in the prediction). The normaliser stays eta * Qmax with eta = 9 as in the paper.
+Re-sweeping (our reading; docs/conventions.md#dmpc). Eq. (20) read literally rewards the same
+rich window again at every predicted step, so a robot would rather hover beside unsearched
+cells than sweep them. Here a window cell counts in J1 only at the first predicted step whose
+window contains it; a cell swept earlier in the same sequence contributes 0 afterwards, as if
+already searched (it is, in the prediction). The normaliser stays eta * Qmax with eta = 9 as in
+the paper.
 """
 
 from __future__ import annotations
@@ -27,6 +28,9 @@ TIE_TOLERANCE = 1e-9
 
 @dataclass(frozen=True)
 class DmpcParams:
+    """The DMPC's constants: horizon L, weights of J1 and J2, J1's normaliser eta * q_max and
+    J_min, the value of a predicted step on a blocked cell (the paper's values)."""
+
     horizon: int = 3  # L
     beta1: float = 0.9
     beta2: float = 0.1
@@ -62,6 +66,7 @@ class SequenceTable:
 
 @lru_cache(maxsize=8)
 def sequence_table(horizon: int) -> SequenceTable:
+    """The 8^L sequences in base-8 order (first heading most significant) and what they sweep."""
     L = horizon
     S = N_HEADINGS**L
     headings = np.array(np.unravel_index(np.arange(S), (N_HEADINGS,) * L)).T.reshape(S, L)

@@ -2,7 +2,7 @@
 
 Heading d in 0..7 means the angle 45*d degrees, counter-clockwise from east, with row 0 at the
 top (so "north" is row - 1). The paper's speed adjustment (Remark 1) makes every move take one
-step, diagonal or not.
+step, diagonal or not. Conventions: docs/conventions.md#robots-and-moves and #sensing.
 """
 
 from __future__ import annotations
@@ -36,6 +36,7 @@ def turn_steps(d1: int, d2: int) -> int:
 
 
 def inside(shape: tuple[int, int], cell: tuple[int, int] | np.ndarray) -> bool:
+    """Whether ``cell`` lies on a map of ``shape``."""
     return 0 <= int(cell[0]) < shape[0] and 0 <= int(cell[1]) < shape[1]
 
 

@@ -1,10 +1,10 @@
-"""Run metrics for multi-robot coverage search (paper eqs. (24)-(26), SPEC section 1).
+"""Run metrics for multi-robot coverage search (paper eqs. (24)-(26)).
 
 Everything here is a pure function of recorded paths, so a run's numbers can be recomputed
 from its recording alone (``swarm analyse``) and compared across planners without trusting
 the simulator's own bookkeeping.
 
-Conventions (SPEC section 1):
+Conventions:
 
 * grid ``H x W``, cells ``(row, col)``, zero-based;
 * a path is an int array ``(K+1, 2)``; ``path[k]`` is the cell after step ``k``
@@ -33,12 +33,13 @@ Choices the paper leaves open (documented here and in the README):
 
 from __future__ import annotations
 
-from collections import deque
 from dataclasses import dataclass
 from typing import Literal, Sequence
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
+
+from swarm.core.grid import reachable
 
 __all__ = [
     "Aggregate",
@@ -202,29 +203,19 @@ def targets_found(paths: Sequence[ArrayLike], targets: ArrayLike, shape: Sequenc
 
 
 def reachable_from(obstacles: ArrayLike, starts: ArrayLike) -> NDArray[np.bool_]:
-    """Free cells 8-connected (corner cutting allowed, as robots move) to any free start cell.
+    """Free cells 8-connected (corner cutting allowed, as robots move) to any free start cell;
+    starts on obstacles or off the map reach nothing.
 
     The denominator for free coverage: free cells sealed off from every start can never be
     visited, and counting them would penalise planners for the map rather than the plan.
-    Breadth-first search over flat indices, O(H*W).
     """
     free = ~np.asarray(obstacles, dtype=bool)
     h, w = free.shape
-    seen = np.zeros((h, w), dtype=bool)
-    queue: deque[tuple[int, int]] = deque()
-    for r, c in np.asarray(starts, dtype=np.int64).reshape(-1, 2):
-        r, c = int(r), int(c)
-        if 0 <= r < h and 0 <= c < w and free[r, c] and not seen[r, c]:
-            seen[r, c] = True
-            queue.append((r, c))
-    while queue:
-        r, c = queue.popleft()
-        for dr, dc in zip(_DR.tolist(), _DC.tolist()):
-            nr, nc = r + dr, c + dc
-            if 0 <= nr < h and 0 <= nc < w and free[nr, nc] and not seen[nr, nc]:
-                seen[nr, nc] = True
-                queue.append((nr, nc))
-    return seen
+    seeds = np.zeros((h, w), dtype=bool)
+    cells = np.asarray(starts, dtype=np.int64).reshape(-1, 2)
+    inside = (cells[:, 0] >= 0) & (cells[:, 0] < h) & (cells[:, 1] >= 0) & (cells[:, 1] < w)
+    seeds[cells[inside, 0], cells[inside, 1]] = True
+    return reachable(free, seeds)
 
 
 # --------------------------------------------------------------------------- path shape

@@ -1,4 +1,8 @@
-"""The run result of SPEC §6 (`binswarm.run/1`): what `sim`, `launch` and `analyse` all write."""
+"""The run result (`binswarm.run/1`): what `sim` and `launch` write and `analyse` checks against.
+
+Its fields and their meaning (``path[k]``, ``coverage[k]`` after step k, ``died_at``) are in
+docs/conventions.md#run-result-json; outside checks read this file, so the format is fixed.
+"""
 
 from __future__ import annotations
 
@@ -14,6 +18,8 @@ FORMAT = "binswarm.run/1"
 
 @dataclass
 class RunResult:
+    """One run's outcome; :meth:`to_json` is the file, with ``extra`` keys merged in at the top."""
+
     map_source: str
     height: int
     width: int

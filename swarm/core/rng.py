@@ -1,7 +1,9 @@
-"""Every random draw derives from (seed, step, robot, purpose) (SPEC §3).
+"""Every random draw derives from (seed, step, robot, purpose) (docs/conventions.md#randomness).
 
 A robot process can then reproduce its own draws alone, and the distributed swarm matches the
-in-process run bit for bit: no stream is ever shared between robots.
+in-process run bit for bit: no stream is ever shared between robots. Each kind of draw has its
+own :class:`Purpose`, so draws that decisions do not consume (starts, targets) never shift when
+a planner changes.
 """
 
 from __future__ import annotations

@@ -1,20 +1,18 @@
-"""Compiled inner loops of :mod:`swarm.core.routing`: the distance fields and reachable cells, the
-greedy viewpoint cover and its pruning, the route construction (nearest neighbour, the cut of a
-tour into arcs) and local search, each cell's responsible viewpoint, the rehearsal of a plan and
+"""Compiled inner loops of :mod:`swarm.core.routing`: the distance fields from every viewpoint,
+the greedy viewpoint cover and its pruning, the route construction (nearest neighbour, the cut of
+a tour into arcs) and local search, each cell's responsible viewpoint, the rehearsal of a plan and
 the trim of its routes to a step budget.
 
-Why compiled: a binswarm re-plan on a 40x40 map spent most of its time in these loops (with
-numpy, per re-plan: about 20 ms of breadth-first search, 14 ms of local search, 5 ms per
-rehearsal, and in budget mode 17 ms per trimmed variant), which kept its decisions near 3 ms per
-robot step. numba runs the same steps as plain loops: the same moves in the same order with the
-same ties and work cap, so the plans and paths are those of the numpy versions they replaced
-(one tie in 36 test runs fell the other way: numpy's vectorised ``pow`` and the scalar one
-differ in the last bit). The construction kernels came later, when binswarm began re-planning
-every step on small maps and they had become about 45 % of a re-plan on 40x40; the paths of the
-same 36 runs stayed identical with them. The move rule (:func:`move`) is the one both the
+Why compiled: a routing re-plan runs these loops over hundreds of viewpoints and thousands of
+cells, many times per plan (one distance field per viewpoint, local-search moves weighed at every
+position, a rehearsal per candidate plan), which in numpy dominated binswarm's decision time.
+numba runs the same steps as plain loops: the same moves in the same order with the same ties and
+work cap, so a plan depends only on its inputs. The move rule (:func:`move`) is the one both the
 rehearsal and the oracle's decisions use; the rehearsal's order and legality are those of
 :func:`swarm.core.cooperation.decision_order` and :func:`swarm.core.cooperation.legal_moves`, which
-tests/swarm/test_route_kernels.py checks, and the other kernels against their invariants.
+tests/swarm/core/test_route_kernels.py checks, and the other kernels against their invariants.
+The single-source searches (reachable cells, a robot's own wavefront) are not here: they are
+:mod:`swarm.core.grid`'s numpy breadth-first search, which needs no compiler.
 
 Compilation is cached on disk (``cache=True``) and :func:`warm_up` triggers it, so a robot
 process compiles (or loads the cache) once, at start-up, not inside a timed decision.
@@ -61,31 +59,6 @@ def bfs_fields(passable: np.ndarray, stride: int, sources: np.ndarray, inf: int)
                     queue[tail] = v
                     tail += 1
     return dist
-
-
-@njit(cache=True)
-def flood(passable: np.ndarray, stride: int, sources: np.ndarray) -> np.ndarray:
-    """The passable cells 8-connected to any source (the sources included)."""
-    reach = np.zeros(passable.size, np.bool_)
-    queue = np.empty(passable.size, np.int64)
-    steps = _neighbours(stride)
-    tail = 0
-    for s in sources:
-        if not reach[s]:
-            reach[s] = True
-            queue[tail] = s
-            tail += 1
-    head = 0
-    while head < tail:
-        u = queue[head]
-        head += 1
-        for o in steps:
-            v = u + o
-            if 0 <= v < passable.size and passable[v] and not reach[v]:
-                reach[v] = True
-                queue[tail] = v
-                tail += 1
-    return reach
 
 
 # --------------------------------------------------------------------------- viewpoint sets
@@ -745,7 +718,6 @@ def warm_up() -> None:
     passable = np.zeros(16, np.bool_)
     passable[5] = passable[6] = True
     bfs_fields(passable, 4, np.array([5], np.int64), 30000)
-    flood(passable, 4, np.array([5], np.int64))
     M = np.array([[0, 1, 2, 3], [1, 0, 1, 2], [2, 1, 0, 1], [3, 2, 1, 0]], np.int64)
     rt = np.array([[2, 3], [0, 0]], np.int64)
     search(M, rt, np.array([2, 0], np.int64), np.zeros(2), 3, np.zeros(1, np.int64), 1000)

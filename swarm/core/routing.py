@@ -6,7 +6,7 @@ a *viewpoint* of every cell: a free cell whose window holds it. This module hold
 pieces (numpy and the numba kernels of :mod:`swarm.core.route_kernels`; no I/O, no clocks) of
 planning that on a grid:
 
-* :class:`Geometry`: a map padded by a wall ring and flattened, the cells reachable from the
+* :class:`Geometry`: the padded map of :mod:`swarm.core.grid` with the cells reachable from the
   robots and the cells still to cover;
 * :func:`distance_fields`: breadth-first distances from every viewpoint (compiled);
 * :func:`viewpoint_sets`: candidate viewpoint sets (greedy set cover; diagonal lanes 5 apart,
@@ -31,7 +31,8 @@ import numpy as np
 
 from swarm.core import route_kernels
 from swarm.core.cooperation import first_in_order
-from swarm.core.geometry import DIRECTIONS, WINDOW, dilate
+from swarm.core.geometry import dilate
+from swarm.core.grid import PaddedGrid, flood
 
 INF = 30000  # distance to an unreachable cell (fits int16)
 
@@ -39,43 +40,23 @@ INF = 30000  # distance to an unreachable cell (fits int16)
 # --------------------------------------------------------------------------- the map
 
 
-class Geometry:
-    """The map padded by one wall ring and flattened (as in frontier.py): a neighbour or a window
-    cell of flat index ``i`` is ``i + offset``, with no bounds checks."""
+class Geometry(PaddedGrid):
+    """A map to route on (:class:`swarm.core.grid.PaddedGrid`): the robots' starts, the free cells
+    reachable from them (``passable``) and the cells still to cover (``need``)."""
 
     def __init__(self, obstacles: np.ndarray, starts: np.ndarray, searched: np.ndarray | None = None) -> None:
         """``obstacles``: the obstacles to plan around (the true map, or the known ones of a belief,
         every other cell counting as free); ``searched``: cells already sensed, which need no
         viewpoint (None: nothing yet)."""
-        h, w = obstacles.shape
-        self.h, self.w, self.stride = h, w, w + 2
-        free = np.zeros((h + 2, w + 2), bool)
-        free[1:-1, 1:-1] = ~np.asarray(obstacles, bool)
-        inside = np.zeros_like(free)
-        inside[1:-1, 1:-1] = True
+        obstacles = np.asarray(obstacles, bool)
+        super().__init__(~obstacles)
         self.starts = np.array([self.flat((int(r), int(c))) for r, c in starts], dtype=np.int64)
-        reach = route_kernels.flood(free.ravel(), self.stride, self.starts).reshape(free.shape)
-        self.passable = reach.ravel()  # free cells reachable from the starts (8-connected)
-        self.need = (dilate(reach) & inside).ravel()  # cells a robot can sense: the ones to cover
+        self.passable = flood(self, self.starts)  # free cells reachable from the starts (8-connected)
+        reach = self.passable.reshape(self.height + 2, self.stride)
+        self.need = dilate(reach).ravel() & self.pad(np.ones(obstacles.shape, bool))  # cells a robot can sense
         if searched is not None:
             self.need &= ~self.pad(searched)
-        self.size = self.passable.size
-        self.moves = np.array([dr * self.stride + dc for dr, dc in DIRECTIONS], dtype=np.int64)
-        self.window = np.array([dr * self.stride + dc for dr, dc in WINDOW], dtype=np.int64)
-        rows, cols = np.divmod(np.arange(self.size), self.stride)
-        self.row, self.col = rows - 1, cols - 1  # map coordinates of every flat index
-
-    def flat(self, cell: tuple[int, int]) -> int:
-        return (cell[0] + 1) * self.stride + cell[1] + 1
-
-    def cell(self, index: int) -> tuple[int, int]:
-        r, c = divmod(int(index), self.stride)
-        return (r - 1, c - 1)
-
-    def pad(self, searched: np.ndarray) -> np.ndarray:
-        out = np.zeros((self.h + 2, self.w + 2), bool)
-        out[1:-1, 1:-1] = searched
-        return out.ravel()
+        self.row, self.col = self.cells(np.arange(self.size)).T  # map coordinates of every flat index
 
     def sense(self, searched: np.ndarray, index: int) -> None:
         searched[index + self.window] = True
@@ -149,7 +130,7 @@ def viewpoint_sets(geo: Geometry, kinds: tuple[str, ...], min_run: int = 3) -> l
     if "greedy" in kinds:
         out.append(("greedy", prune(geo, greedy_complete(geo, []))))
     if "lanes" in kinds:
-        inside = (geo.row >= 0) & (geo.row < geo.h) & (geo.col >= 0) & (geo.col < geo.w)
+        inside = (geo.row >= 0) & (geo.row < geo.height) & (geo.col >= 0) & (geo.col < geo.width)
         for name, key, step in (("lanes-", geo.row - geo.col, geo.stride + 1),
                                 ("lanes+", geo.row + geo.col, geo.stride - 1)):
             k = min(range(5), key=lambda k: (int(((key % 5 == k) & inside & ~geo.passable).sum()), k))

@@ -1,4 +1,4 @@
-"""Fault specs for `swarm launch --fault SPEC` (pure parsing; the supervisor carries them out).
+"""Fault specs for `swarm launch --fault` (pure parsing; the supervisor carries them out).
 
     kill:robotK@STEP            SIGKILL robot K when step STEP begins
     stop:robotK@STEP:DURs       SIGSTOP robot K, SIGCONT after DUR seconds
@@ -23,6 +23,8 @@ class FaultSpecError(ValueError):
 
 @dataclass(frozen=True)
 class Fault:
+    """One parsed fault; ``str()`` gives back its spec."""
+
     action: str  # kill | stop | restart | garbage | drop | delay
     target: str  # robotK | world | recorder | a key | all | vbin
     step: int = 0
@@ -48,6 +50,7 @@ _CHAIN = re.compile(r"^(drop|delay):vbin:(\d+(?:\.\d+)?)$")
 
 
 def parse_fault(spec: str, robots: int | None = None) -> Fault:
+    """One ``--fault`` value as a Fault; with ``robots``, a robot id must exist (robotK is id K)."""
     text = spec.strip()
     if m := _PROCESS.match(text):
         action, target, step = m.group(1), m.group(2), int(m.group(3))

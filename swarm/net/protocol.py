@@ -5,9 +5,11 @@ Every key lives under ``binswarm/<run-id>/``. Every payload is a msgpack map, th
     {"v": SCHEMA_VERSION, "kind": str, "run": str, "sender": str, "seq": int, "t": int ns, "body": {...}}
 
 ``sender`` names the process ("world", "robot3", "supervisor"), ``seq`` counts that sender's
-messages from 0 (recordings find gaps and duplicates with it). ``decode`` checks the envelope,
-the run id, that the sender owns the key it published on, and the body's schema, types and
-ranges; anything that fails raises :class:`ProtocolError`, which receivers log and drop.
+messages from 0 (recordings find gaps and duplicates with it). The messages are msgspec structs:
+their annotations state the types, the lengths and the fixed ranges, which msgspec checks while it
+decodes; what depends on the run (the map size, the robot count) or ties fields together is each
+message's ``check``. ``decode`` adds the envelope: the run id, and that the sender owns the key it
+published on. Anything that fails raises :class:`ProtocolError`, which receivers log and drop.
 
 Ownership of a key is only as good as the sender field, which any client on the bus can write.
 So a run may have a secret (``BINSWARM_SECRET``, hex, handed to the processes through their
@@ -22,13 +24,17 @@ import hashlib
 import hmac
 import os
 import re
+import sys
 import threading
 import time
-from dataclasses import asdict, dataclass, field
-from typing import Any, ClassVar
+from collections.abc import Iterable
+from dataclasses import dataclass
+from typing import Annotated, Any, ClassVar, Literal, Union
 
 import msgpack
+import msgspec
 import numpy as np
+from msgspec import Meta
 
 SCHEMA_VERSION = 1
 ROOT = "binswarm"
@@ -100,7 +106,7 @@ def key_step(run: str) -> str:
 
 
 def key_done(run: str) -> str:
-    """World -> all: the run result (SPEC §6 JSON)."""
+    """World -> all: the run result (the binswarm.run/1 JSON document, :meth:`RunResult.to_json`)."""
     return f"{root(run)}/world/done"
 
 
@@ -143,74 +149,69 @@ def owner_of_key(run: str, key: str) -> str | None:
     return None
 
 
-# ------------------------------------------------------------------------------ validation helpers
+# ------------------------------------------------------------------------------ field types
 
-def _int(v: Any, name: str, lo: int | None = None, hi: int | None = None) -> int:
-    if isinstance(v, bool) or not isinstance(v, int):
-        raise ProtocolError(f"{name}: expected an integer, got {type(v).__name__}")
-    if (lo is not None and v < lo) or (hi is not None and v > hi):
-        raise ProtocolError(f"{name}: {v} out of range [{lo}, {hi}]")
-    return v
-
-
-def _float(v: Any, name: str) -> float:
-    if isinstance(v, bool) or not isinstance(v, (int, float)):
-        raise ProtocolError(f"{name}: expected a number")
-    if not np.isfinite(v):
-        raise ProtocolError(f"{name}: not finite")
-    return float(v)
+NonNeg = Annotated[int, Meta(ge=0)]
+Finite = Annotated[float, Meta(ge=-sys.float_info.max, le=sys.float_info.max)]  # NaN fails both
+Cell = tuple[int, int]  # (row, col); planned paths may leave the map by a few cells
+MapCell = tuple[NonNeg, NonNeg]  # a cell on the map: the upper bounds are the receiver's (Limits)
+Text = Annotated[str, Meta(max_length=4096)]
+Name = Annotated[str, Meta(max_length=64)]
+PHASES = ("sense", "exchange", "token", "decide")
 
 
-def _str(v: Any, name: str, maxlen: int = 4096) -> str:
-    if not isinstance(v, str) or len(v) > maxlen:
-        raise ProtocolError(f"{name}: expected a string of at most {maxlen} characters")
-    return v
+def _upto(n: int, item: Any) -> Any:
+    return Annotated[list[item], Meta(max_length=n)]
 
 
-def _list(v: Any, name: str, maxlen: int = 1_000_000) -> list:
-    if not isinstance(v, list) or len(v) > maxlen:
-        raise ProtocolError(f"{name}: expected a list of at most {maxlen} items")
-    return v
+def _plain(depth: int) -> Any:
+    """JSON values with string keys, at most ``depth`` containers deep: the free-form parts
+    (params, planner extras, the result) come from JSON-like documents and go back into them."""
+    value: Any = Union[None, bool, int, float, str]
+    for _ in range(depth):
+        value = Union[None, bool, int, float, str, list[value], dict[str, value]]
+    return dict[str, value]
 
 
-def _dict(v: Any, name: str) -> dict:
-    if not isinstance(v, dict) or not all(isinstance(k, str) for k in v):
-        raise ProtocolError(f"{name}: expected a map with string keys")
-    return v
-
-
-def _cell(v: Any, name: str, shape: tuple[int, int] | None, slack: int = 0) -> tuple[int, int]:
-    v = _list(v, name, 2)
-    if len(v) != 2:
-        raise ProtocolError(f"{name}: a cell is [row, col]")
-    if shape is None:
-        return (_int(v[0], name), _int(v[1], name))
-    return (_int(v[0], name, -slack, shape[0] - 1 + slack), _int(v[1], name, -slack, shape[1] - 1 + slack))
-
-
-def _cells(v: Any, name: str, shape: tuple[int, int] | None, maxlen: int = 100_000, slack: int = 0) -> list[tuple[int, int]]:
-    return [_cell(c, name, shape, slack) for c in _list(v, name, maxlen)]
-
-
-def _bytes(v: Any, name: str, size: int | None = None) -> bytes:
-    if not isinstance(v, (bytes, bytearray)) or (size is not None and len(v) != size):
-        raise ProtocolError(f"{name}: expected {size if size is not None else 'some'} bytes")
-    return bytes(v)
+Plain = _plain(6)  # the result document nests 4 deep; each level more doubles the decoders' setup time
 
 
 @dataclass(frozen=True)
 class Limits:
-    """What a receiver knows about the run, to check ranges against."""
+    """What a receiver knows about the run, to check ranges against (None: unknown, unchecked)."""
 
     shape: tuple[int, int] | None = None
     robots: int | None = None
     steps: int | None = None
 
-    def robot(self, v: Any, name: str = "robot") -> int:
-        return _int(v, name, 0, None if self.robots is None else self.robots - 1)
+    def check_robots(self, name: str, robots: Iterable[int]) -> None:
+        if self.robots is not None and any(r >= self.robots for r in robots):
+            raise ProtocolError(f"{name}: robot out of range [0, {self.robots - 1}]")
 
-    def step(self, v: Any, name: str = "step") -> int:
-        return _int(v, name, 0, None if self.steps is None else self.steps)
+    def check_robot_step(self, robot: int, step: int) -> None:
+        self.check_robots("robot", (robot,))
+        self.check_step(step)
+
+    def check_step(self, step: int) -> None:
+        if self.steps is not None and step > self.steps:
+            raise ProtocolError(f"step: {step} out of range [0, {self.steps}]")
+
+    def check_cells(self, name: str, cells: Iterable[Cell], slack: int = 0) -> None:
+        """Every cell on the map, or at most ``slack`` cells off it."""
+        if self.shape is None:
+            return
+        h, w = self.shape
+        for r, c in cells:
+            if not (-slack <= r < h + slack and -slack <= c < w + slack):
+                raise ProtocolError(f"{name}: cell {[r, c]} outside the {h}x{w} map")
+
+    def check_grid(self, name: str, data: bytes, per_cell: int | None) -> None:
+        """A packed grid of the map's size: ``per_cell`` bytes a cell, None for a bit a cell."""
+        if self.shape is None:
+            return
+        n = self.shape[0] * self.shape[1]
+        if len(data) != ((n + 7) // 8 if per_cell is None else n * per_cell):
+            raise ProtocolError(f"{name}: {len(data)} bytes do not fit {self.shape}")
 
 
 def pack_bool_grid(a: np.ndarray) -> bytes:
@@ -218,10 +219,8 @@ def pack_bool_grid(a: np.ndarray) -> bytes:
 
 
 def unpack_bool_grid(b: bytes, shape: tuple[int, int]) -> np.ndarray:
-    n = shape[0] * shape[1]
-    if len(b) != (n + 7) // 8:
-        raise ProtocolError(f"bool grid: {len(b)} bytes do not fit {shape}")
-    return np.unpackbits(np.frombuffer(b, np.uint8), count=n).astype(bool).reshape(shape)
+    Limits(shape).check_grid("bool grid", b, None)
+    return np.unpackbits(np.frombuffer(b, np.uint8), count=shape[0] * shape[1]).astype(bool).reshape(shape)
 
 
 def pack_float_grid(a: np.ndarray) -> bytes:
@@ -230,8 +229,7 @@ def pack_float_grid(a: np.ndarray) -> bytes:
 
 
 def unpack_float_grid(b: bytes, shape: tuple[int, int], lo: float, hi: float) -> np.ndarray:
-    if len(b) != shape[0] * shape[1] * 8:
-        raise ProtocolError(f"float grid: {len(b)} bytes do not fit {shape}")
+    Limits(shape).check_grid("float grid", b, 8)
     a = np.frombuffer(b, "<f8").reshape(shape).astype(float)
     if not np.isfinite(a).all() or a.min(initial=lo) < lo - 1e-9 or a.max(initial=hi) > hi + 1e-9:
         raise ProtocolError("float grid: values outside the BIN's range")
@@ -240,265 +238,191 @@ def unpack_float_grid(b: bytes, shape: tuple[int, int], lo: float, hi: float) ->
 
 # ------------------------------------------------------------------------------ messages
 
-@dataclass(frozen=True)
-class RunConfig:
+class Message(msgspec.Struct, frozen=True):
+    """A message body, immutable like every subclass: encoded as a map of its fields, in their order."""
+
+    KIND: ClassVar[str]
+
+    def check(self, limits: Limits) -> None:
+        """What the annotations cannot say: ranges that depend on the run, relations between fields."""
+
+
+class RunConfig(Message):
     """Served by the world: what any robot (local or remote) needs to join. No ground truth."""
 
     KIND: ClassVar[str] = "config"
-    map_source: str
-    height: int
-    width: int
-    robots: int
-    steps: int
-    seed: int
-    algorithm: str
-    starts: list[tuple[int, int]]
-    params: dict[str, Any]  # {"bin": {...}, "dmpc": {...}, "options": {...}}
-    deadline_s: float = 30.0
+    map_source: Text
+    height: Annotated[int, Meta(ge=1, le=100_000)]
+    width: Annotated[int, Meta(ge=1, le=100_000)]
+    robots: Annotated[int, Meta(ge=1, le=100_000)]
+    steps: NonNeg
+    seed: NonNeg
+    algorithm: Name
+    starts: _upto(100_000, MapCell)
+    params: Plain  # {"bin": {...}, "dmpc": {...}, "options": {...}}
+    deadline_s: Finite = 30.0
 
-    def body(self) -> dict[str, Any]:
-        d = asdict(self)
-        d["starts"] = [list(c) for c in self.starts]
-        return d
-
-    @classmethod
-    def parse(cls, b: dict, limits: Limits) -> "RunConfig":
-        h = _int(b.get("height"), "height", 1, 100_000)
-        w = _int(b.get("width"), "width", 1, 100_000)
-        n = _int(b.get("robots"), "robots", 1, 100_000)
-        starts = _cells(b.get("starts"), "starts", (h, w))
-        if len(starts) != n:
+    def check(self, limits: Limits) -> None:
+        Limits((self.height, self.width)).check_cells("starts", self.starts)
+        if len(self.starts) != self.robots:
             raise ProtocolError("starts: one per robot")
-        return cls(_str(b.get("map_source"), "map_source"), h, w, n, _int(b.get("steps"), "steps", 0),
-                   _int(b.get("seed"), "seed", 0), _str(b.get("algorithm"), "algorithm", 64), starts,
-                   _dict(b.get("params"), "params"), _float(b.get("deadline_s", 30.0), "deadline_s"))
 
 
-@dataclass(frozen=True)
-class SenseRequest:
+class SenseRequest(Message):
     KIND: ClassVar[str] = "sense?"
-    robot: int
-    step: int
+    robot: NonNeg
+    step: NonNeg
 
-    def body(self) -> dict[str, Any]:
-        return {"robot": self.robot, "step": self.step}
-
-    @classmethod
-    def parse(cls, b: dict, limits: Limits) -> "SenseRequest":
-        return cls(limits.robot(b.get("robot")), limits.step(b.get("step")))
+    def check(self, limits: Limits) -> None:
+        limits.check_robot_step(self.robot, self.step)
 
 
-@dataclass(frozen=True)
-class ObservationMsg:
+class ObservationMsg(Message):
     """A robot's 3x3 window at one step (the world's reply to a sense query, then shared)."""
 
     KIND: ClassVar[str] = "obs"
-    robot: int
-    step: int
-    cell: tuple[int, int]
+    robot: NonNeg
+    step: NonNeg
+    cell: MapCell
     window: tuple[int, int, int, int]  # r0, r1, c0, c1 (clipped window bounds, half-open)
-    obstacles: list[bool]
-    targets: list[tuple[int, int]] = field(default_factory=list)
+    obstacles: _upto(9, bool)  # row-major over the window
+    targets: _upto(9, MapCell) = []
 
-    def body(self) -> dict[str, Any]:
-        return {"robot": self.robot, "step": self.step, "cell": list(self.cell), "window": list(self.window),
-                "obstacles": [bool(x) for x in self.obstacles], "targets": [list(t) for t in self.targets]}
-
-    @classmethod
-    def parse(cls, b: dict, limits: Limits) -> "ObservationMsg":
-        cell = _cell(b.get("cell"), "cell", limits.shape)
-        win = _list(b.get("window"), "window", 4)
-        if len(win) != 4:
-            raise ProtocolError("window: [r0, r1, c0, c1]")
-        r0, r1, c0, c1 = (_int(x, "window") for x in win)
-        expected = (max(cell[0] - 1, 0), cell[0] + 2, max(cell[1] - 1, 0), cell[1] + 2)
-        if limits.shape is not None:
-            expected = (expected[0], min(expected[1], limits.shape[0]), expected[2], min(expected[3], limits.shape[1]))
-        if (r0, r1, c0, c1) != expected:
+    def check(self, limits: Limits) -> None:
+        limits.check_robot_step(self.robot, self.step)
+        limits.check_cells("cell", (self.cell,))
+        (r, c), (r0, r1, c0, c1) = self.cell, self.window
+        h, w = limits.shape or (r + 2, c + 2)
+        if self.window != (max(r - 1, 0), min(r + 2, h), max(c - 1, 0), min(c + 2, w)):
             raise ProtocolError("window: not the clipped 3x3 window of cell")
-        obstacles = _list(b.get("obstacles"), "obstacles", 9)
-        if len(obstacles) != (r1 - r0) * (c1 - c0) or not all(isinstance(x, bool) for x in obstacles):
+        if len(self.obstacles) != (r1 - r0) * (c1 - c0):
             raise ProtocolError("obstacles: one bool per window cell")
-        targets = _cells(b.get("targets", []), "targets", limits.shape, 9)
-        if any(not (r0 <= r < r1 and c0 <= c < c1) for r, c in targets):
+        if any(not (r0 <= tr < r1 and c0 <= tc < c1) for tr, tc in self.targets):
             raise ProtocolError("targets: outside the window")
-        if obstacles[(cell[0] - r0) * (c1 - c0) + (cell[1] - c0)]:
+        if self.obstacles[(r - r0) * (c1 - c0) + (c - c0)]:
             raise ProtocolError("cell: a robot cannot stand on an obstacle")
-        return cls(limits.robot(b.get("robot")), limits.step(b.get("step")), cell, (r0, r1, c0, c1), obstacles, targets)
 
     def obstacle_window(self) -> np.ndarray:
         r0, r1, c0, c1 = self.window
         return np.array(self.obstacles, bool).reshape(r1 - r0, c1 - c0)
 
 
-@dataclass(frozen=True)
-class TokenMsg:
+class TokenMsg(Message):
     """The decision token of Algorithm 4, from one robot to its successor in the order."""
 
     KIND: ClassVar[str] = "token"
-    step: int
-    to: int
-    order: list[int]
-    decided: list[tuple[int, int, int]]  # (robot, row, col) next cells so far
-    planned: list[tuple[int, int]]
-    vbin_q: bytes | None
-    vbin_searched: bytes | None
-    extra: dict[str, Any]
+    step: NonNeg
+    to: NonNeg
+    order: _upto(100_000, NonNeg)
+    decided: _upto(100_000, tuple[NonNeg, NonNeg, NonNeg])  # (robot, row, col) next cells so far
+    planned: _upto(100_000, Cell)
+    vbin_q: bytes | None = None  # float64 grid (pack_float_grid)
+    vbin_searched: bytes | None = None  # packed bool grid (pack_bool_grid)
+    extra: Plain = {}
 
-    def body(self) -> dict[str, Any]:
-        return {"step": self.step, "to": self.to, "order": self.order, "decided": [list(d) for d in self.decided],
-                "planned": [list(c) for c in self.planned], "vbin_q": self.vbin_q,
-                "vbin_searched": self.vbin_searched, "extra": self.extra}
-
-    @classmethod
-    def parse(cls, b: dict, limits: Limits) -> "TokenMsg":
-        order = [limits.robot(x, "order") for x in _list(b.get("order"), "order", 100_000)]
-        if len(set(order)) != len(order):
+    def check(self, limits: Limits) -> None:
+        limits.check_step(self.step)
+        limits.check_robots("to", (self.to,))
+        limits.check_robots("order", self.order)
+        if len(set(self.order)) != len(self.order):
             raise ProtocolError("order: repeated robot")
-        decided = []
-        for d in _list(b.get("decided"), "decided", 100_000):
-            d = _list(d, "decided", 3)
-            if len(d) != 3:
-                raise ProtocolError("decided: [robot, row, col]")
-            r, c = _cell(d[1:], "decided", limits.shape)
-            decided.append((limits.robot(d[0], "decided"), r, c))
-        vq, vs = b.get("vbin_q"), b.get("vbin_searched")
-        if limits.shape is not None:
-            n = limits.shape[0] * limits.shape[1]
-            vq = None if vq is None else _bytes(vq, "vbin_q", n * 8)
-            vs = None if vs is None else _bytes(vs, "vbin_searched", (n + 7) // 8)
-        if (vq is None) != (vs is None):
+        limits.check_robots("decided", (d[0] for d in self.decided))
+        limits.check_cells("decided", (d[1:] for d in self.decided))
+        limits.check_cells("planned", self.planned, slack=8)
+        if (self.vbin_q is None) != (self.vbin_searched is None):
             raise ProtocolError("vbin: both parts or none")
-        return cls(limits.step(b.get("step")), limits.robot(b.get("to"), "to"), order, decided,
-                   _cells(b.get("planned"), "planned", limits.shape, slack=8), vq, vs, _dict(b.get("extra", {}), "extra"))
+        if self.vbin_q is not None:
+            limits.check_grid("vbin_q", self.vbin_q, 8)
+            limits.check_grid("vbin_searched", self.vbin_searched, None)
 
 
-@dataclass(frozen=True)
-class MoveMsg:
+class MoveMsg(Message, omit_defaults=True):
+    """A robot's chosen next cell and planned path. Empty ``timing``, ``around`` and ``kept`` are
+    left off the wire and read back empty: a move that went around no one carries neither."""
+
     KIND: ClassVar[str] = "move"
-    robot: int
-    step: int
-    cell: tuple[int, int]  # the next cell (== current for a stay)
-    path: list[tuple[int, int]]
+    TIMING_KEYS: ClassVar[tuple[str, ...]] = PHASES
+    robot: NonNeg
+    step: NonNeg
+    cell: MapCell  # the next cell (== current for a stay)
+    path: _upto(64, Cell)
     #: where this robot's step went, in ms: "sense" (query), "exchange" (waiting for everyone's
     #: observations + BIN update), "token" (waiting for the predecessor), "decide" (planning)
-    timing: dict[str, float] = field(default_factory=dict)
+    timing: dict[Literal[PHASES], Finite] = {}
     #: the robots the decision chain went around for this decision (it planned on the input of
     #: the first of them), and those of them whose moves it kept clear of; empty normally
-    around: list[int] = field(default_factory=list)
-    kept: list[int] = field(default_factory=list)
+    around: _upto(4096, NonNeg) = []
+    kept: _upto(4096, NonNeg) = []
 
-    TIMING_KEYS: ClassVar[tuple[str, ...]] = ("sense", "exchange", "token", "decide")
-
-    def body(self) -> dict[str, Any]:
-        out = {"robot": self.robot, "step": self.step, "cell": list(self.cell),
-               "path": [list(c) for c in self.path], "timing": self.timing}
-        if self.around:
-            out.update(around=list(self.around), kept=list(self.kept))
-        return out
-
-    @classmethod
-    def parse(cls, b: dict, limits: Limits) -> "MoveMsg":
-        timing = _dict(b.get("timing", {}), "timing")
-        if not set(timing) <= set(cls.TIMING_KEYS):
-            raise ProtocolError("timing: unknown keys")
-        around = [limits.robot(r, "around") for r in _list(b.get("around", []), "around", 4096)]
-        kept = [limits.robot(r, "kept") for r in _list(b.get("kept", []), "kept", 4096)]
-        if not set(kept) <= set(around):
+    def check(self, limits: Limits) -> None:
+        limits.check_robot_step(self.robot, self.step)
+        limits.check_cells("cell", (self.cell,))
+        limits.check_cells("path", self.path, slack=8)
+        limits.check_robots("around", self.around)
+        if not set(self.kept) <= set(self.around):
             raise ProtocolError("kept: robots that were not gone around")
-        return cls(limits.robot(b.get("robot")), limits.step(b.get("step")), _cell(b.get("cell"), "cell", limits.shape),
-                   _cells(b.get("path"), "path", limits.shape, 64, slack=8),
-                   {k: _float(v, "timing") for k, v in timing.items()}, around, kept)
 
 
-@dataclass(frozen=True)
-class StepMsg:
+class StepMsg(Message):
     """World -> all: step ``step`` begins at ``positions``; ``final`` ends the run."""
 
     KIND: ClassVar[str] = "step"
-    step: int
-    positions: list[tuple[int, int]]
-    alive: list[bool]
-    coverage: float
+    step: NonNeg
+    positions: _upto(100_000, MapCell)
+    alive: _upto(1_000_000, bool)
+    coverage: Finite
     final: bool = False
-    refused: list[tuple[int, str]] = field(default_factory=list)
+    refused: _upto(1_000_000, tuple[NonNeg, Name]) = []  # (robot, reason) of refused moves
 
-    def body(self) -> dict[str, Any]:
-        return {"step": self.step, "positions": [list(p) for p in self.positions], "alive": self.alive,
-                "coverage": self.coverage, "final": self.final, "refused": [list(r) for r in self.refused]}
-
-    @classmethod
-    def parse(cls, b: dict, limits: Limits) -> "StepMsg":
-        positions = _cells(b.get("positions"), "positions", limits.shape)
-        alive = _list(b.get("alive"), "alive")
-        if (limits.robots is not None and len(positions) != limits.robots) or len(alive) != len(positions) \
-                or not all(isinstance(a, bool) for a in alive):
+    def check(self, limits: Limits) -> None:
+        limits.check_step(self.step)
+        limits.check_cells("positions", self.positions)
+        if (limits.robots is not None and len(self.positions) != limits.robots) \
+                or len(self.alive) != len(self.positions):
             raise ProtocolError("positions/alive: one per robot")
-        final = b.get("final", False)
-        if not isinstance(final, bool):
-            raise ProtocolError("final: expected a bool")
-        refused = [(limits.robot(r[0]), _str(r[1], "reason", 64)) for r in
-                   (_list(x, "refused", 2) for x in _list(b.get("refused", []), "refused"))]
-        return cls(limits.step(b.get("step")), positions, alive, _float(b.get("coverage"), "coverage"), final, refused)
+        limits.check_robots("refused", (r for r, _ in self.refused))
 
 
-@dataclass(frozen=True)
-class StateMsg:
+class StateMsg(Message):
     """The world's copy of the shared belief after step ``step``'s sensing and BIN update."""
 
     KIND: ClassVar[str] = "state"
-    step: int
+    step: NonNeg
     searched: bytes  # packed bool grid
     obstacle: bytes  # packed bool grid: known obstacles
     q: bytes  # float64 grid: BIN activity
-    headings: list[int]  # each robot's last heading, -1 for none
+    headings: _upto(100_000, Annotated[int, Meta(ge=-1, le=7)])  # each robot's last heading, -1 for none
 
-    def body(self) -> dict[str, Any]:
-        return {"step": self.step, "searched": self.searched, "obstacle": self.obstacle, "q": self.q,
-                "headings": self.headings}
-
-    @classmethod
-    def parse(cls, b: dict, limits: Limits) -> "StateMsg":
+    def check(self, limits: Limits) -> None:
         if limits.shape is None:
             raise ProtocolError("state: the receiver does not know the map size")
-        n = limits.shape[0] * limits.shape[1]
-        headings = [_int(h, "headings", -1, 7) for h in _list(b.get("headings"), "headings", 100_000)]
-        if limits.robots is not None and len(headings) != limits.robots:
+        limits.check_step(self.step)
+        if limits.robots is not None and len(self.headings) != limits.robots:
             raise ProtocolError("headings: one per robot")
-        return cls(limits.step(b.get("step")), _bytes(b.get("searched"), "searched", (n + 7) // 8),
-                   _bytes(b.get("obstacle"), "obstacle", (n + 7) // 8), _bytes(b.get("q"), "q", n * 8), headings)
+        limits.check_grid("searched", self.searched, None)
+        limits.check_grid("obstacle", self.obstacle, None)
+        limits.check_grid("q", self.q, 8)
 
 
-@dataclass(frozen=True)
-class DoneMsg:
+class DoneMsg(Message):
     KIND: ClassVar[str] = "done"
-    result: dict[str, Any]
+    result: Plain
     ok: bool = True
-    reason: str = ""
+    reason: Text = ""
     #: per step: {"step_ms", "move_ms", and the max over robots of each MoveMsg timing key}
-    timing: list[dict[str, float]] = field(default_factory=list)
-
-    def body(self) -> dict[str, Any]:
-        return {"result": self.result, "ok": self.ok, "reason": self.reason, "timing": self.timing}
-
-    @classmethod
-    def parse(cls, b: dict, limits: Limits) -> "DoneMsg":
-        ok = b.get("ok", True)
-        if not isinstance(ok, bool):
-            raise ProtocolError("ok: expected a bool")
-        timing = [{k: _float(v, "timing") for k, v in _dict(t, "timing").items()}
-                  for t in _list(b.get("timing", []), "timing")]
-        return cls(_dict(b.get("result"), "result"), ok, _str(b.get("reason", ""), "reason"), timing)
+    timing: _upto(1_000_000, dict[str, Finite]) = []
 
 
-MESSAGES: dict[str, type] = {m.KIND: m for m in (RunConfig, SenseRequest, ObservationMsg, TokenMsg, MoveMsg, StepMsg,
-                                                  StateMsg, DoneMsg)}
+MESSAGES: dict[str, type[Message]] = {m.KIND: m for m in (RunConfig, SenseRequest, ObservationMsg, TokenMsg, MoveMsg,
+                                                           StepMsg, StateMsg, DoneMsg)}
 
 
 # ------------------------------------------------------------------------------ envelope
 
 SECRET_ENV = "BINSWARM_SECRET"
 MAC_BYTES = 16
+#: how Encoder ends a signed envelope: the key "mac" (fixstr) and a bin 8 of MAC_BYTES
+_MAC_ENTRY = b"\xa3mac\xc4" + bytes([MAC_BYTES])
 
 
 def secret_from_env() -> bytes | None:
@@ -516,27 +440,45 @@ def _mac(secret: bytes, packed: bytes) -> bytes:
     return hmac.new(secret, packed, hashlib.sha256).digest()[:MAC_BYTES]
 
 
+def _as_builtin(obj: Any) -> Any:
+    """msgspec's hook for what it does not encode itself: subclasses of the builtin types (numpy's
+    float64 is a float) go on the wire as their base type, as msgpack's packb writes them."""
+    for base in (int, float, str, bytes, list, tuple, dict):
+        if isinstance(obj, base):
+            return base(obj)
+    raise NotImplementedError(f"cannot encode {type(obj).__name__}")
+
+
+_ENCODER = msgspec.msgpack.Encoder(enc_hook=_as_builtin)
+
+
 class Encoder:
-    """One per sender: stamps the envelope, counts the sequence, signs when the run has a secret."""
+    """One per sender: stamps the envelope, counts the sequence, signs when the run has a secret.
+
+    msgspec writes what msgpack's packb writes for these types (smallest integer forms, float64,
+    bin for bytes, maps in insertion or field order), so a reader that re-encodes a decoded
+    envelope to check its MAC (:func:`check_mac`) gets the signed bytes back."""
 
     def __init__(self, run: str, sender: str, secret: bytes | None = None) -> None:
         self.run, self.sender, self.seq, self.secret = run, sender, 0, secret
         self._lock = threading.Lock()  # replies are encoded on zenoh's threads
 
-    def encode(self, msg: Any) -> bytes:
+    def encode(self, msg: Message) -> bytes:
         with self._lock:
             seq = self.seq
             self.seq += 1
         env = {"v": SCHEMA_VERSION, "kind": msg.KIND, "run": self.run, "sender": self.sender,
-               "seq": seq, "t": time.time_ns(), "body": msg.body()}
+               "seq": seq, "t": time.time_ns(), "body": msg}
+        packed = _ENCODER.encode(env)
         if self.secret is None:
-            return msgpack.packb(env, use_bin_type=True)
-        env["mac"] = _mac(self.secret, msgpack.packb(env, use_bin_type=True))
-        return msgpack.packb(env, use_bin_type=True)
+            return packed
+        env["mac"] = _mac(self.secret, packed)
+        return _ENCODER.encode(env)
 
 
-@dataclass(frozen=True)
-class Envelope:
+class Envelope(msgspec.Struct, frozen=True):
+    """A received message that passed every check, with who sent it."""
+
     kind: str
     run: str
     sender: str
@@ -545,22 +487,72 @@ class Envelope:
     msg: Any
 
 
+class _Header(msgspec.Struct):
+    """The envelope as it arrives; the body is decoded once its kind is known, the MAC is read
+    from the bytes, other keys are ignored."""
+
+    v: int
+    kind: Annotated[str, Meta(max_length=16)]
+    run: str
+    sender: Name
+    seq: NonNeg
+    t: NonNeg
+    body: msgspec.Raw
+
+
+_HEADER = msgspec.msgpack.Decoder(_Header)
+_BODIES = {kind: msgspec.msgpack.Decoder(cls) for kind, cls in MESSAGES.items()}
+_MALFORMED = (msgspec.DecodeError, msgspec.ValidationError, RecursionError)  # RecursionError: deep nesting
+
+
 def unpack_envelope(payload: bytes) -> dict:
+    """The envelope as a plain dict, unvalidated beyond being a map with string keys: for tools
+    that look at raw traffic (sender hints, bus accounting, recorders)."""
     if len(payload) > MAX_PAYLOAD:
         raise ProtocolError(f"payload of {len(payload)} bytes is over the {MAX_PAYLOAD} limit")
     try:
         env = msgpack.unpackb(payload, raw=False, strict_map_key=True, max_bin_len=MAX_PAYLOAD)
     except Exception as e:  # msgpack raises several types for garbage
         raise ProtocolError(f"not msgpack: {type(e).__name__}") from None
-    return _dict(env, "envelope")
+    if not isinstance(env, dict) or not all(isinstance(k, str) for k in env):
+        raise ProtocolError("envelope: expected a map with string keys")
+    return env
 
 
 def check_mac(env: dict, secret: bytes) -> None:
+    """Pop ``env``'s MAC and check it against msgpack(the rest of ``env``): the definition."""
     mac = env.pop("mac", None)
     if not isinstance(mac, bytes) or len(mac) != MAC_BYTES:
         raise ProtocolError("unsigned message in a run with a secret")
     if not hmac.compare_digest(mac, _mac(secret, msgpack.packb(env, use_bin_type=True))):
         raise ProtocolError("bad signature")
+
+
+def _check_signed(payload: bytes, secret: bytes) -> None:
+    """Refuse the payload unless its MAC verifies. An envelope as Encoder writes it (a fixmap
+    ending in the mac entry) is checked on its own bytes, the map one entry shorter and without
+    that entry, which is what re-encoding it would give; anything else goes through :func:`check_mac`."""
+    tail = len(_MAC_ENTRY) + MAC_BYTES
+    head = payload[0] if payload else 0
+    if 0x81 <= head <= 0x8F and payload[-tail:-MAC_BYTES] == _MAC_ENTRY:
+        mac = hmac.new(secret, bytes([head - 1]), hashlib.sha256)
+        mac.update(memoryview(payload)[1:-tail])
+        if hmac.compare_digest(mac.digest()[:MAC_BYTES], payload[-MAC_BYTES:]):
+            return
+    check_mac(unpack_envelope(payload), secret)
+
+
+def _check_sender(run: str, key: str, sender: str) -> str:
+    """``sender`` may publish on ``key``; returns the key's owner."""
+    owner = owner_of_key(run, key)
+    if owner is None:
+        raise ProtocolError(f"key {key!r} is not part of the protocol")
+    if owner == "*robot":
+        if robot_of_role(sender) is None:
+            raise ProtocolError(f"{sender!r} may not publish on {key!r}")
+    elif owner != sender:
+        raise ProtocolError(f"{sender!r} may not publish on {key!r} (owned by {owner})")
+    return owner
 
 
 def decode(payload: bytes, run: str, key: str | None = None, limits: Limits = Limits(),
@@ -569,33 +561,29 @@ def decode(payload: bytes, run: str, key: str | None = None, limits: Limits = Li
 
     With ``secret`` the envelope's MAC must verify; without, a MAC is ignored.
     """
-    env = unpack_envelope(payload)
+    if len(payload) > MAX_PAYLOAD:
+        raise ProtocolError(f"payload of {len(payload)} bytes is over the {MAX_PAYLOAD} limit")
     if secret is not None:
-        check_mac(env, secret)
-    if env.get("v") != SCHEMA_VERSION:
-        raise ProtocolError(f"schema version {env.get('v')!r}, expected {SCHEMA_VERSION}")
-    if env.get("run") != run:
-        raise ProtocolError(f"foreign run id {str(env.get('run'))[:40]!r}")
-    kind = _str(env.get("kind"), "kind", 16)
-    cls = MESSAGES.get(kind)
+        _check_signed(payload, secret)
+    try:
+        env = _HEADER.decode(payload)
+    except _MALFORMED as e:
+        raise ProtocolError(f"envelope: {e}") from None
+    if env.v != SCHEMA_VERSION:
+        raise ProtocolError(f"schema version {env.v!r}, expected {SCHEMA_VERSION}")
+    if env.run != run:
+        raise ProtocolError(f"foreign run id {env.run[:40]!r}")
+    cls = MESSAGES.get(env.kind)
     if cls is None:
-        raise ProtocolError(f"unknown message kind {kind!r}")
+        raise ProtocolError(f"unknown message kind {env.kind!r}")
     if expect is not None and not issubclass(cls, expect):
-        raise ProtocolError(f"unexpected message kind {kind!r}")
-    sender = _str(env.get("sender"), "sender", 64)
-    if key is not None:
-        owner = owner_of_key(run, key)
-        if owner is None:
-            raise ProtocolError(f"key {key!r} is not part of the protocol")
-        if owner == "*robot":
-            if robot_of_role(sender) is None:
-                raise ProtocolError(f"{sender!r} may not publish on {key!r}")
-        elif owner != sender:
-            raise ProtocolError(f"{sender!r} may not publish on {key!r} (owned by {owner})")
-    seq = _int(env.get("seq"), "seq", 0)
-    t = _int(env.get("t"), "t", 0)
-    msg = cls.parse(_dict(env.get("body"), "body"), limits)
-    if key is not None and hasattr(msg, "robot") and owner_of_key(run, key) == sender and sender != "world":
-        if role_of_robot(msg.robot) != sender:
-            raise ProtocolError(f"{sender!r} sent a message about robot {msg.robot}")
-    return Envelope(kind, env["run"], sender, seq, t, msg)
+        raise ProtocolError(f"unexpected message kind {env.kind!r}")
+    owner = None if key is None else _check_sender(run, key, env.sender)
+    try:
+        msg = _BODIES[env.kind].decode(env.body)
+    except _MALFORMED as e:
+        raise ProtocolError(f"{env.kind}: {e}") from None
+    msg.check(limits)
+    if owner == env.sender != "world" and hasattr(msg, "robot") and role_of_robot(msg.robot) != env.sender:
+        raise ProtocolError(f"{env.sender!r} sent a message about robot {msg.robot}")
+    return Envelope(env.kind, env.run, env.sender, env.seq, env.t, msg)

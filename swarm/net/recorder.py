@@ -3,6 +3,7 @@
 Zenoh callbacks only enqueue; one thread owns the MCAP writer (it has no locks). Chunks are
 closed every half second -- also while the bus is quiet -- or every 200 messages, so a SIGKILL
 loses well under a second of traffic. SIGTERM finishes the file properly (summary and index).
+The file's layout (channels, metadata, map attachment) is in swarm/net/recording_format.py.
 """
 
 from __future__ import annotations
@@ -17,14 +18,16 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-import msgpack
 import zenoh
 from mcap.writer import CompressionType, Writer
 
 from swarm import __version__
 from swarm.net import protocol as P
+from swarm.net.recording_format import (KIND_LIVELINESS, KIND_SAMPLE, MAP_ATTACHMENT, MAP_MEDIA_TYPE,
+                                        MESSAGE_ENCODING, RUN_METADATA, SCHEMALESS, channel_metadata,
+                                        liveliness_data)
 from swarm.net.transport import open_session
-from tools.recording import KIND_LIVELINESS, KIND_SAMPLE, MAP_ATTACHMENT, MESSAGE_ENCODING, RUN_METADATA
+from world.maps import format_map, load_map
 
 log = logging.getLogger(__name__)
 
@@ -59,7 +62,7 @@ class McapSink:
         self.writer.add_metadata(RUN_METADATA, {k: str(v) for k, v in meta.items()})
         if map_text is not None:
             now = time.time_ns()
-            self.writer.add_attachment(now, now, MAP_ATTACHMENT, "text/plain", map_text.encode())
+            self.writer.add_attachment(now, now, MAP_ATTACHMENT, MAP_MEDIA_TYPE, map_text.encode())
         self.channels: dict[str, int] = {}
         self.sequence: dict[int, int] = {}
         self.count = 0
@@ -71,8 +74,7 @@ class McapSink:
         """Append one sample; ``sequence`` keeps a recorded one (recover), else it counts."""
         cid = self.channels.get(s.key)
         if cid is None:
-            cid = self.writer.register_channel(s.key, MESSAGE_ENCODING, 0,
-                                               {"zenoh.key": s.key, "binswarm.kind": s.kind})
+            cid = self.writer.register_channel(s.key, MESSAGE_ENCODING, SCHEMALESS, channel_metadata(s.key, s.kind))
             self.channels[s.key] = cid
             self.sequence[cid] = 0
         seq = self.sequence[cid] if sequence is None else sequence
@@ -124,7 +126,7 @@ class RecorderProcess:
 
     def on_liveliness(self, sample: zenoh.Sample) -> None:
         now = time.time_ns()
-        data = msgpack.packb({"alive": sample.kind == zenoh.SampleKind.PUT})
+        data = liveliness_data(sample.kind == zenoh.SampleKind.PUT)
         self.inbox.put(Sample(str(sample.key_expr), KIND_LIVELINESS, data, now, now))
 
     def is_done(self, s: Sample) -> bool:
@@ -167,8 +169,6 @@ class RecorderProcess:
 
 
 def main(connect: list[str], run: str, out: str, meta_json: str, map_spec: str | None) -> int:
-    from world.maps import format_map, load_map
-
     meta = json.loads(meta_json) if meta_json else {}
     meta.setdefault("run", run)
     meta.setdefault("version", __version__)

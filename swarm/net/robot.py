@@ -22,7 +22,7 @@ from swarm.core.bin import BinParams
 from swarm.core.cooperation import Token, decision_order, record_decision
 from swarm.core.geometry import heading_of
 from swarm.planners import DecisionContext, make_planner, take_turn
-from swarm.planners.base import config_from_dict
+from swarm.planners.config import config_from_dict
 from swarm.core.rng import Purpose, rng_for
 from swarm.net.transport import Bus, Inbound, open_session
 

@@ -27,6 +27,7 @@ OVERSIZED_EVERY = 50  # steps: an 8 MiB payload reaches every subscriber of its 
 
 
 def target_keys(run: str, key: str, robots: int) -> list[str]:
+    """The keys to flood: ``key`` under the run, or for ``all`` every step, done and robot key."""
     if key != "all":
         return [f"{P.root(run)}/{key.strip('/')}"]
     keys = [P.key_step(run), P.key_done(run)]
@@ -66,6 +67,7 @@ def spoof_for(key: str, run: str, step: int, robots: int, rng: np.random.Generat
 
 
 def batch(key: str, run: str, step: int, robots: int, rng: np.random.Generator, seq: int) -> list[bytes]:
+    """One payload of every kind of bad message for ``key``."""
     kind = key.rsplit("/", 1)[-1]
     return [
         rng.bytes(int(rng.integers(1, 200))),  # not msgpack (or not an envelope)
@@ -80,6 +82,9 @@ def batch(key: str, run: str, step: int, robots: int, rng: np.random.Generator, 
 
 
 class Rogue:
+    """The flooding client. Its own generator (not the run's draws: it must not touch them)
+    picks the junk; every step event from ``from_step`` on triggers one :meth:`flood`."""
+
     def __init__(self, session: zenoh.Session, run: str, key: str, from_step: int = 0, seed: int = 0) -> None:
         self.session, self.run, self.key, self.from_step = session, run, key, from_step
         self.rng = np.random.default_rng([seed, 4242])

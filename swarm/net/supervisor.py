@@ -1,7 +1,8 @@
 """`swarm launch`: the supervisor. It hosts the Zenoh router (embedded: nothing else to run),
 starts the recorder, the world and one process per robot, watches them through liveliness tokens
 and their exit codes, shows progress, injects faults, restarts what must keep going, and stops
-everything -- by PID, within 2 s -- on success, failure, Ctrl-C or SIGTERM.
+everything -- by PID: SIGTERM, then SIGKILL after ``STOP_GRACE_S`` -- on success, failure,
+Ctrl-C or SIGTERM.
 
 Children are started with ``subprocess`` (never fork a process that opened a Zenoh session)
 in their own sessions, so a terminal's Ctrl-C reaches only the supervisor, which ends them.
@@ -24,17 +25,17 @@ import subprocess
 import sys
 import tempfile
 import time
-from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from swarm import __version__
 from swarm.net import protocol as P
 from swarm.net.faults import Fault
-from swarm.planners.base import PlannerConfig, config_to_dict
+from swarm.net.recording_format import segment_path
+from swarm.net.run_info import run_metadata
+from swarm.planners.config import PlannerConfig
 from swarm.core.result import RunResult
 from world.scenario import Scenario
-from swarm.net.transport import Bus, free_port, open_session
+from swarm.net.transport import Bus, free_port, open_session, parse_endpoint
 
 log = logging.getLogger(__name__)
 
@@ -50,32 +51,6 @@ def new_run_id() -> str:
     return time.strftime("%Y%m%d-%H%M%S") + "-" + secrets.token_hex(3)
 
 
-def parse_endpoint(endpoint: str) -> tuple[str, int]:
-    """'tcp/IP:PORT' -> (IP, PORT); the only kind of endpoint the supervisor listens on."""
-    if not endpoint.startswith("tcp/") or ":" not in endpoint[4:]:
-        raise ValueError(f"endpoint {endpoint!r}: expected tcp/IP:PORT")
-    host, _, port = endpoint[4:].rpartition(":")
-    if not port.isdigit() or not 0 <= int(port) <= 65535 or not host:
-        raise ValueError(f"endpoint {endpoint!r}: expected tcp/IP:PORT")
-    return host.strip("[]"), int(port)
-
-
-def scenario_argv(scenario: Scenario, algorithm: str, params: Sequence[str]) -> list[str]:
-    """The world's command line: the resolved scenario, so it needs no second draw of starts."""
-    starts = ";".join(f"{int(r)},{int(c)}" for r, c in scenario.starts)
-    return ["--map", scenario.grid.source, "--robots", str(scenario.robots), "--steps", str(scenario.steps),
-            "--seed", str(scenario.seed), "--algorithm", algorithm, "--starts", starts,
-            "--targets", str(len(scenario.targets)), *params]
-
-
-def segment_path(record: str, index: int) -> str:
-    """``run.mcap`` for the first recorder, ``run.1.mcap`` … for restarted ones."""
-    if index == 0:
-        return record
-    p = Path(record)
-    return str(p.with_name(f"{p.stem}.{index}{p.suffix}"))
-
-
 @dataclass
 class Child:
     role: str
@@ -83,20 +58,11 @@ class Child:
     reported: bool = False  # its exit has been handled
 
 
-def run_metadata(run_id: str, scenario: Scenario, algorithm: str, config: PlannerConfig) -> dict[str, str]:
-    """What a recording keeps about its run (string values, MCAP metadata): enough for `swarm
-    analyse` and `swarm replay --verify` to work from the file alone."""
-    return {"run": run_id, "version": __version__, "command": " ".join(["swarm", *sys.argv[1:]]),
-            "seed": str(scenario.seed), "algorithm": algorithm, "map": scenario.grid.source,
-            "robots": str(scenario.robots), "steps": str(scenario.steps), "targets": str(len(scenario.targets)),
-            "starts": json.dumps(scenario.starts.tolist()), "params": json.dumps(config_to_dict(config))}
-
-
 @dataclass
 class Supervisor:
     scenario: Scenario
     algorithm: str
-    params: list[str]  # algorithm parameter options, passed through to the world
+    config: PlannerConfig = field(default_factory=PlannerConfig)
     listen: str | None = None
     external_robots: bool = False
     run_id: str = field(default_factory=new_run_id)
@@ -104,7 +70,6 @@ class Supervisor:
     join_timeout_s: float = 60.0
     progress: bool = False
     record: str | None = None  # MCAP path; None: no recorder
-    record_meta: dict[str, str] = field(default_factory=dict)
     faults: list[Fault] = field(default_factory=list)
     #: signs every message of the run; reaches the processes through their environment only
     secret: bytes = field(default_factory=lambda: P.secret_from_env() or secrets.token_bytes(16))
@@ -128,6 +93,11 @@ class Supervisor:
     def __post_init__(self) -> None:
         if self.deadline_s is None:
             self.deadline_s = self.planner.step_deadline_s
+
+    @property
+    def metadata(self) -> dict[str, str]:
+        """The run's description: the world starts from it, every recording keeps it."""
+        return run_metadata(self.run_id, self.scenario, self.algorithm, self.config)
 
     @property
     def planner(self) -> type:
@@ -171,7 +141,7 @@ class Supervisor:
         self.spawn("world", ["world", *self._connect, "--deadline", str(self.deadline_s),
                              "--join-timeout", str(self.join_timeout_s),
                              "--snapshot", str(self._workdir / "world.snapshot"), *(["--resume"] if resume else []),
-                             *scenario_argv(self.scenario, self.algorithm, self.params)])
+                             "--meta", json.dumps(self.metadata)])
 
     def robot_argv(self, k: int) -> list[str]:
         argv = ["robot", *self._connect, "--id", str(k), "--timeout", str(max(self.deadline_s * 10, self.join_timeout_s))]
@@ -184,8 +154,8 @@ class Supervisor:
 
     def spawn_recorder(self) -> None:
         assert self.record is not None
-        meta = {**self.record_meta, "secret": self.secret.hex(), "segment": str(self._segments)}
-        self.spawn("recorder", ["record", *self._connect, "--out", segment_path(self.record, self._segments),
+        meta = {**self.metadata, "secret": self.secret.hex(), "segment": str(self._segments)}
+        self.spawn("recorder", ["record", *self._connect, "--out", str(segment_path(self.record, self._segments)),
                                 "--map", self.scenario.grid.source, "--meta", json.dumps(meta)])
         self._segments += 1
 

@@ -28,6 +28,16 @@ log = logging.getLogger(__name__)
 LEASE_MS = 1000
 
 
+def parse_endpoint(endpoint: str) -> tuple[str, int]:
+    """'tcp/IP:PORT' -> (IP, PORT); the only kind of endpoint a run listens on or connects to."""
+    if not endpoint.startswith("tcp/") or ":" not in endpoint[4:]:
+        raise ValueError(f"endpoint {endpoint!r}: expected tcp/IP:PORT")
+    host, _, port = endpoint[4:].rpartition(":")
+    if not port.isdigit() or not 0 <= int(port) <= 65535 or not host:
+        raise ValueError(f"endpoint {endpoint!r}: expected tcp/IP:PORT")
+    return host.strip("[]"), int(port)
+
+
 def free_port(host: str = "127.0.0.1") -> int:
     """A TCP port that was free a moment ago (bind to 0, read it, close)."""
     with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
@@ -41,6 +51,7 @@ def loopback(port: int) -> str:
 
 def session_config(mode: str, listen: list[str] | None = None, connect: list[str] | None = None,
                    connect_timeout_ms: int = 10_000) -> zenoh.Config:
+    """A Zenoh config with only the given endpoints: no scouting, no shared memory, 1 s lease."""
     if mode not in ("router", "client", "peer"):
         raise ValueError(f"zenoh mode {mode!r}")
     conf = {

@@ -30,7 +30,7 @@ import zenoh
 from swarm.net import protocol as P
 from swarm.core.belief import Belief
 from swarm.core.geometry import heading_of
-from swarm.planners.base import PlannerConfig, config_to_dict
+from swarm.planners.config import PlannerConfig, config_to_dict
 from swarm.core.result import RunResult
 from world.scenario import Scenario
 from swarm.net.transport import Bus, open_session
@@ -42,10 +42,13 @@ RESUME_SETTLE_S = 0.5  # a resumed world first hears which robots are still ther
 
 
 class WorldError(RuntimeError):
-    pass
+    """The run cannot go on (robots did not join); published as a failed done message."""
 
 
 class WorldProcess:
+    """The world of one run on the bus: the ground truth (world.model.World), the queryables
+    robots sense and resynchronise through, and the step loop."""
+
     def __init__(self, bus: Bus, scenario: Scenario, algorithm: str, config: PlannerConfig,
                  deadline_s: float = 30.0, start_timeout_s: float = 60.0, snapshot: str | None = None) -> None:
         self.bus, self.scenario, self.algorithm = bus, scenario, algorithm
@@ -161,6 +164,7 @@ class WorldProcess:
             self._served = {w for w in self._served if w[0] >= self.step - 1}
 
     def headings(self) -> list[int]:
+        """Each robot's heading of its last real move (-1: none yet), for resynchronising robots."""
         out = []
         for path in self.paths:
             h = -1
@@ -231,6 +235,7 @@ class WorldProcess:
         return {i: m for i, m in moves.items() if i in self.present}
 
     def result(self) -> RunResult:
+        """The run result; a robot still absent at the end died at the step it went away."""
         grid = self.scenario.grid
         died = {i: k for i, k in self.absent_since.items()}
         paths = [p[: died[i] + 1] if i in died else p for i, p in enumerate(self.paths)]
@@ -240,6 +245,7 @@ class WorldProcess:
 
     # -- snapshots -----------------------------------------------------------------------------
     def save(self) -> None:
+        """Write the snapshot a restarted world resumes from (atomically: write, then rename)."""
         if self.snapshot is None:
             return
         doc = {"step": self.step, "positions": self.world.positions.tolist(), "paths": self.paths,
@@ -252,6 +258,7 @@ class WorldProcess:
         os.replace(tmp, self.snapshot)
 
     def load(self) -> bool:
+        """Resume from the snapshot; False when there is none."""
         if self.snapshot is None or not self.snapshot.exists():
             return False
         doc = msgpack.unpackb(self.snapshot.read_bytes(), raw=False, strict_map_key=False)
@@ -272,6 +279,7 @@ class WorldProcess:
 
     # -- the run -------------------------------------------------------------------------------
     def run(self, resume: bool = False) -> RunResult:
+        """Serve, wait for the robots (or resume), then step until the budget; publishes the result."""
         run = self.bus.run
         self.bus.watch_liveliness(P.key_alive_all(run))
         self.bus.subscribe(P.key_move(run), P.MoveMsg)

@@ -1,10 +1,14 @@
-"""The algorithms behind one interface; ``make_planner(name)`` is the only way in."""
+"""The algorithms behind one interface; ``make_planner(name)`` is the only way in.
+
+What each one does and what they share: docs/conventions.md#baselines.
+"""
 
 from __future__ import annotations
 
 from importlib import import_module
 
-from swarm.planners.base import Decision, DecisionContext, Planner, PlannerConfig, take_turn
+from swarm.planners.base import Decision, DecisionContext, Planner, take_turn
+from swarm.planners.config import PlannerConfig
 
 #: name -> "module:Class"; modules import lazily so a broken optional planner cannot break others.
 REGISTRY: dict[str, str] = {

@@ -16,10 +16,9 @@ Fitness (what a particle climbs), for a cell x seen by robot i::
 A is the potential-field attraction of uncovered area, normalised to [0, 1]: U(x) are the
 unsearched cells within R_a of x that are in line of sight, i.e. no known obstacle on the segment
 between (``line_of_sight``). Without that test, unsearched space behind a known wall pulls a
-robot into the wall, where attraction and repulsion pin it for the rest of the run (on 40x40
-maps some runs froze at 30 % coverage; with it, mean 40x40 coverage rose from ~75 % to ~83 %).
-Counting only unsearched cells that border searched free cells was tried too and was far worse
-(~80 % on 20x20): the field then loses its pull towards open unexplored space. O repels from
+robot into the wall, where attraction and repulsion pin it for the rest of the run. All
+unsearched cells in sight count, not only those bordering searched free cells: the field must
+keep its pull towards open unexplored space. O repels from
 known obstacles and the map edge; R repels from the other robots (their next cells when they
 have already decided this step, else their current cells), which is what spreads the swarm.
 Distances are Euclidean. Everything comes from the shared belief, the positions and the token,
@@ -69,7 +68,8 @@ import numpy as np
 from swarm.core.belief import Belief
 from swarm.core.cooperation import Cell, Token
 from swarm.core.geometry import DIRECTIONS, WINDOW
-from swarm.planners.base import Decision, DecisionContext, Planner, parse_options
+from swarm.planners.base import Decision, DecisionContext, Planner
+from swarm.planners.config import parse_options
 from swarm.core.rng import Purpose
 
 BESTS_KEY = "pso_bests"
@@ -277,6 +277,8 @@ def avoidance_point(field: Field, seen: np.ndarray) -> np.ndarray:
 
 
 class ArpsoPlanner(Planner):
+    """One particle per robot: fitness, bests and velocity as in the module docstring."""
+
     name = "arpso"
 
     def __init__(self, config=None) -> None:

@@ -9,26 +9,16 @@ in the lockstep simulator and exactly one robot in a robot process.
 from __future__ import annotations
 
 from abc import ABC, abstractmethod
-from dataclasses import dataclass, field, fields
-from typing import Any, ClassVar, get_type_hints
+from dataclasses import dataclass
+from typing import Any, ClassVar
 
 import numpy as np
 
 from swarm.core.belief import Belief
-from swarm.core.bin import BinParams
 from swarm.core.cooperation import Cell, Token, legal_moves, record_decision
-from swarm.core.dmpc import DmpcParams
 from swarm.core.geometry import DIRECTIONS
 from swarm.core.rng import Purpose, rng_for
-
-
-@dataclass(frozen=True)
-class PlannerConfig:
-    """Everything that parameterises a run's algorithm (recorded with every run)."""
-
-    bin: BinParams = field(default_factory=BinParams)
-    dmpc: DmpcParams = field(default_factory=DmpcParams)
-    options: dict[str, Any] = field(default_factory=dict)
+from swarm.planners.config import PlannerConfig
 
 
 @dataclass
@@ -72,6 +62,9 @@ class Planner(ABC):
     #: True for planners whose decisions depend on the run's step budget (``ctx.budget``): the
     #: bench then runs them with the paper's budget for the numbers at the limit.
     reads_budget: ClassVar[bool] = False
+    #: True for planners that are handed the ground truth before the run (:meth:`bind_ground_truth`);
+    #: they must also set ``distributed = False``.
+    reads_ground_truth: ClassVar[bool] = False
 
     def __init__(self, config: PlannerConfig | None = None) -> None:
         self.config = config or PlannerConfig()
@@ -82,6 +75,11 @@ class Planner(ABC):
         """One-off work before deciding (binswarm and the oracle: compiling their kernels into the
         on-disk cache). The supervisor runs it once before a swarm starts, so that each robot
         process, constructing its planner, only loads what was compiled."""
+
+    def bind_ground_truth(self, obstacles: np.ndarray, starts: np.ndarray, seed: int, budget: int) -> None:
+        """Called once before the first step by the in-process simulator (never by the distributed
+        swarm) with the run's true obstacle grid ((H, W) bool), the robots' start cells ((N, 2)),
+        the seed and the step budget. A no-op: only planners with ``reads_ground_truth`` use it."""
 
     def begin_step(self, token: Token, ctx: DecisionContext) -> None:
         """Called by the first robot of a step's order, before it decides."""
@@ -119,44 +117,3 @@ def choose(values: np.ndarray, legal: np.ndarray, rng_factory) -> int | None:
     v = np.where(legal, values, -np.inf)
     best = np.flatnonzero(v >= v.max() - 1e-12)
     return int(best[0]) if len(best) == 1 else int(rng_factory().choice(best))
-
-
-def parse_options(cls: type, planner: str, options: dict[str, Any]) -> Any:
-    """``options[planner]`` as an instance of the frozen dataclass ``cls`` (a planner's Params):
-    unknown names and values of the wrong type are a ValueError naming them, since they come
-    from users (``--set``) and from the bus."""
-    given = dict(options.get(planner, {}))
-    hints = get_type_hints(cls)
-    known = {f.name for f in fields(cls)}
-    unknown = set(given) - known
-    if unknown:
-        raise ValueError(f"{planner}: unknown option(s) {', '.join(sorted(unknown))} "
-                         f"(known: {', '.join(sorted(known))})")
-    for name, value in given.items():
-        kind = hints[name]
-        if not _is_a(value, kind):
-            raise ValueError(f"{planner}.{name}: expected {kind.__name__}, got {value!r}")
-        if kind is float:
-            given[name] = float(value)
-    return cls(**given)
-
-
-def _is_a(value: Any, kind: type) -> bool:
-    """isinstance, except that a bool is no number and an int will do for a float."""
-    if isinstance(value, bool):
-        return kind is bool
-    if kind is float:
-        return isinstance(value, (int, float))
-    return isinstance(value, kind)
-
-
-def config_to_dict(config: PlannerConfig) -> dict[str, Any]:
-    """A msgpack/JSON-friendly form (sent to robots, stored in recordings)."""
-    from dataclasses import asdict
-
-    return {"bin": asdict(config.bin), "dmpc": asdict(config.dmpc), "options": dict(config.options)}
-
-
-def config_from_dict(d: dict[str, Any]) -> PlannerConfig:
-    """Inverse of config_to_dict; raises ValueError (or TypeError) for unknown or bad fields."""
-    return PlannerConfig(BinParams(**d.get("bin", {})), DmpcParams(**d.get("dmpc", {})), dict(d.get("options", {})))

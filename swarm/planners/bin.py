@@ -1,4 +1,8 @@
-"""Baseline `bin` [38]: move to the Moore neighbour with the highest BIN activity (greedy)."""
+"""Baseline `bin` [38]: move to the Moore neighbour with the highest BIN activity (greedy).
+
+It reads the robot's own BIN (no VBIN, no look-ahead); equal activities are split by a seeded
+draw (docs/conventions.md#baselines).
+"""
 
 from __future__ import annotations
 

@@ -34,17 +34,14 @@ What it adds
    cover), inserted where they add least; local search then improves the routes starting from
    them. A plan from scratch competes with the repaired one; each is *rehearsed* on the belief's
    map (unknown cells free) with the real order and legality rules, and the fresh one is kept
-   only when it finishes sooner (in 23 % of the re-plans with cells left, 20 runs on 20x20).
-   Adopting fresh plans unconditionally was tried during development and was clearly worse: the
-   robots change their minds too often and leave half-swept regions behind. A re-plan's work
-   grows faster than the map, so the default cadence follows its size: every
-   ``ceil((cells / replan_cells) ** 1.5)`` steps, i.e. every step up to 40x20, every second on
-   40x30, every third on 40x40 (``replan_every`` fixes it instead). Re-planning every step
-   with a fresh plan competing, rather than every fifth step with a fresh plan every 20th, took
-   the median steps to 100 % on 20x20 with 4 robots from 41 to 38 (100 trials). In the end game (at most
-   ``endgame_viewpoints`` left) re-plans are cheap, and fresh plans also come from the wide
-   viewpoint sets (``wide_viewpoints``: greedy and lanes), which thinned the tail of coverage
-   at the step limit (std over 200 unseen 20x20 instances: 0.35 -> 0.19 points).
+   only when it finishes sooner: a plan adopted whenever it differs would make the robots change
+   their minds too often and leave half-swept regions behind. Re-planning often pays (the plan
+   follows what was just sensed), but a re-plan's work grows faster than the map, so the default
+   cadence follows its size: every ``ceil((cells / replan_cells) ** 1.5)`` steps, i.e. every step
+   up to 40x20, every second on 40x30, every third on 40x40 (``replan_every`` fixes it instead).
+   In the end game (at most ``endgame_viewpoints`` left) re-plans are cheap, and fresh plans also
+   come from the wide viewpoint sets (``wide_viewpoints``: greedy and lanes), which makes the
+   coverage at the step limit vary less between instances.
 3. **Budget awareness.** The run's step budget reaches the planner (``ctx.budget``). When the
    longest planned route no longer fits in the steps left, the plan is made in *budget mode*:
    the repaired plan and fresh ones compete, each as it is and trimmed to the steps left (and
@@ -77,11 +74,12 @@ Everything is deterministic, so `swarm launch` reproduces `swarm sim`.
 Scale
 -----
 The routing loops (distance fields, viewpoint cover, route construction and local search,
-rehearsal, budget trim) are compiled (:mod:`swarm.core.route_kernels`): on 40x40 a re-plan takes
-about 7 ms (median while searching; 2 ms on 20x20) and the mean decision, re-planning included,
-stays under 1 ms. Routing needs a distance field per viewpoint: past
-``max_cells`` map cells (default 2500, a 50x50 map) binswarm falls back to the ``frontier``
-planner's decisions (coordinated frontier), about 0.3 ms on 200x200 maps with 50 robots.
+rehearsal, budget trim) are compiled (:mod:`swarm.core.route_kernels`); a robot's own search
+towards its target is the numpy wavefront of :mod:`swarm.core.grid`, grown only as far as needed.
+Routing needs a distance field per viewpoint, so past ``max_cells`` map cells (default 2500, a
+50x50 map) binswarm decides as the ``frontier`` planner does (coordinated frontier:
+:func:`swarm.core.frontier_search.coordinated_move`, with the ``frontier`` options of the config).
+The README gives the measured decision times.
 """
 
 from __future__ import annotations
@@ -94,12 +92,13 @@ import numpy as np
 
 from swarm.core import route_kernels
 from swarm.core.cooperation import Token
-from swarm.planners.base import Decision, DecisionContext, Planner, parse_options
-from swarm.planners.frontier import (FrontierPlanner, Goal, PaddedGrid, Search, first_move,
-                                     padded_grid, route, wavefront)
+from swarm.core.frontier_search import BeliefGrid, FrontierParams, Goal, coordinated_move, first_move, route
+from swarm.core.grid import Search, wavefront
 from swarm.core.rng import Purpose
 from swarm.core.routing import (Fields, Geometry, Plan, Rehearsal, RouteSearch, best_by_budget, greedy_complete,
-                           rehearse, viewpoint_kinds, viewpoint_sets)
+                                rehearse, viewpoint_kinds, viewpoint_sets)
+from swarm.planners.base import Decision, DecisionContext, Planner
+from swarm.planners.config import parse_options
 
 PLAN_KEY = "binswarm_plan"  # token.extra: the plan made this step by the first robot of the order
 MEMORY_KEY = "binswarm"  # ctx.memory: the plan this robot follows and its place on its route
@@ -291,7 +290,7 @@ def make_plan(ctx: DecisionContext, previous: RoutePlan | None, params: Binswarm
     present = list(range(n)) if present is None else sorted(present)
     geo = _geometry(ctx, present)
     searched = geo.pad(ctx.belief.searched)
-    cap = REHEARSAL_CAP * (geo.h + geo.w)
+    cap = REHEARSAL_CAP * (geo.height + geo.width)
     previous_routes = None if previous is None else [list(previous.routes[i]) for i in present]
     left = None if ctx.budget is None else ctx.budget - ctx.step
     fresh_due = bool(params.fresh_every) and ctx.step % params.fresh_every == 0
@@ -339,8 +338,8 @@ class LazySearch:
     """The robot's breadth-first search, grown only as far as the questions asked of it need: the
     next viewpoint is usually a few moves away, so most decisions touch a few dozen cells."""
 
-    def __init__(self, grid: PaddedGrid, here: int) -> None:
-        self.search = Search.empty(grid.passable.size)
+    def __init__(self, grid: BeliefGrid, here: int) -> None:
+        self.search = Search.empty(grid.size)
         self._layers = wavefront(grid, here, self.search)
         self.done = False
 
@@ -362,7 +361,7 @@ class LazySearch:
         return self.search
 
 
-def target_of(plan: RoutePlan, robot: int, nxt: int, grid: PaddedGrid, reach: LazySearch, now: int,
+def target_of(plan: RoutePlan, robot: int, nxt: int, grid: BeliefGrid, reach: LazySearch, now: int,
               help_others: bool) -> tuple[int | None, int]:
     """(the cell to head for, the route position to keep): the next viewpoint of its route that
     still senses something and is reachable; when the route is done, another robot's such
@@ -398,12 +397,13 @@ def target_of(plan: RoutePlan, robot: int, nxt: int, grid: PaddedGrid, reach: La
 class BinswarmPlanner(Planner):
     name = "binswarm"
     reads_budget = True  # budget mode trims the routes (the bench runs it with the paper's budget too)
-    step_deadline_s = 2.0  # a re-planning decision takes up to ~40 ms on 40x40 (budget mode), more under load
+    step_deadline_s = 2.0  # a re-planning decision in budget mode is the slowest; more under load
 
     def __init__(self, config=None) -> None:
         super().__init__(config)
         self.params = BinswarmParams.from_options(self.config.options)
-        self._frontier = FrontierPlanner(self.config)
+        # above max_cells: the coordinated-frontier decisions, with the frontier planner's knobs
+        self.frontier = parse_options(FrontierParams, "frontier", self.config.options)
 
     @classmethod
     def prepare(cls) -> None:
@@ -438,9 +438,9 @@ class BinswarmPlanner(Planner):
         if not legal.any():
             return Decision(None)
         if not self._routing(ctx):
-            return self._frontier.decide(ctx, token, legal)
+            return Decision(*coordinated_move(ctx.belief, ctx.cell, token, legal, self.frontier, ctx.rng))
         b = ctx.belief
-        grid = padded_grid(b.searched, b.obstacle, True)
+        grid = BeliefGrid(b.searched, b.obstacle, True)
         mem = self._adopt(ctx, token)
         here = grid.flat(ctx.cell)
         reach = LazySearch(grid, here)

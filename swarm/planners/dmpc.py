@@ -1,7 +1,7 @@
 """Baseline `dmpc` [13]: every robot runs the DMPC on its own BIN; no VBIN, no O(R_m).
 
 Robots still respect the move legality of the chain (no collisions, no swaps): that is the
-world's rule, not cooperation.
+world's rule, not cooperation (docs/conventions.md#baselines).
 """
 
 from __future__ import annotations

@@ -13,11 +13,10 @@ so covering all ``C`` cells with ``N`` robots takes at least ``ceil((C - 9 N) / 
 
 How it gets the ground truth
 ----------------------------
-:func:`swarm.sim.simulate` calls ``planner.bind_ground_truth(scenario)`` once before the first
-step when a planner has that method (the `Planner` interface does not declare it: only planners
-that may read the ground truth define it, and they must set ``distributed = False``). The bench
-(`tools/bench.py`) does the same in its own loop. ``decide`` raises if the planner was never
-bound.
+Through the hook the `Planner` interface declares for it: the oracle sets
+``reads_ground_truth = True`` (and ``distributed = False``), and :func:`swarm.sim.bind_ground_truth`
+calls ``planner.bind_ground_truth(obstacles, starts, seed, budget)`` once before the first step,
+in `swarm sim` and in the bench's own loop. ``decide`` raises if the planner was never bound.
 
 The plan (computed once, in ``bind_ground_truth``)
 --------------------------------------------------
@@ -46,10 +45,8 @@ The plan (computed once, in ``bind_ground_truth``)
    longest route and lowers ``sum((L / max L) ** 12)`` over the route lengths (a smooth stand-in
    for comparing the sorted lengths). The search stops after ``search_work`` candidate
    positions (a work cap, not a clock: the plan is the same on any machine and under any load).
-   The search is compiled (:mod:`swarm.core.route_kernels`): a whole plan takes about 0.03 s per
-   20x20 and 0.2 s per 40x40 instance on this project's machine. The cap (3 million) is where
-   more work stopped paying: on the first 12 40x40 bench instances the median makespan is 133
-   at 1 million, 129 at 3 and at 10 million.
+   The search is compiled (:mod:`swarm.core.route_kernels`). The default cap (3 million) is
+   where more work stops shortening the makespan on 40x40 bench instances.
 4. **Responsibilities**: every cell to cover is assigned to the viewpoint that covers it first
    in the plan's time (route distance); a viewpoint whose assigned cells are all searched is
    skipped, which keeps coverage complete (each cell's viewpoint is either visited or its cells
@@ -99,7 +96,8 @@ import numpy as np
 
 from swarm.core import route_kernels
 from swarm.core.cooperation import Token
-from swarm.planners.base import Decision, DecisionContext, Planner, parse_options
+from swarm.planners.base import Decision, DecisionContext, Planner
+from swarm.planners.config import parse_options
 from swarm.core.routing import (INF, Fields, Geometry, Plan, Rehearsal, RouteSearch, best_by_budget, rehearse,
                            viewpoint_kinds, viewpoint_sets)
 
@@ -174,7 +172,7 @@ def plan_candidates(obstacles: np.ndarray, starts: np.ndarray, seed: int, params
     sets = viewpoint_sets(geo, params.viewpoint_sets)
     on_start = set(geo.starts.tolist())
     fields = Fields.of(geo, {v for _, vs in sets for v in vs})
-    limit = 4 * naive_bound(int(geo.need.sum()), n) + 4 * (geo.h + geo.w)
+    limit = 4 * naive_bound(int(geo.need.sum()), n) + 4 * (geo.height + geo.width)
     items, work = [], 0
     for name, vs in sets:
         # a viewpoint on a start cell is sensed at step 0: it needs no visit
@@ -230,6 +228,7 @@ def build_plan(obstacles: np.ndarray, starts: np.ndarray, seed: int, budget: int
 class OraclePlanner(Planner):
     name = "oracle"
     distributed = False  # it reads the ground truth
+    reads_ground_truth = True
     reads_budget = True  # its plan depends on the step budget (the bench runs it with the paper's)
 
     def __init__(self, config=None) -> None:
@@ -243,14 +242,13 @@ class OraclePlanner(Planner):
     def prepare(cls) -> None:
         route_kernels.warm_up()
 
-    def bind_ground_truth(self, scenario) -> None:
+    def bind_ground_truth(self, obstacles: np.ndarray, starts: np.ndarray, seed: int, budget: int) -> None:
         """Called once by the simulator before the run: plan the whole search on the true map."""
-        self.plan, self.rehearsal, self.info = build_plan(scenario.grid.obstacles, scenario.starts, scenario.seed,
-                                                          scenario.steps, self.params)
+        self.plan, self.rehearsal, self.info = build_plan(obstacles, starts, seed, budget, self.params)
 
     def decide(self, ctx: DecisionContext, token: Token, legal: np.ndarray) -> Decision:
         if self.plan is None:
-            raise RuntimeError("oracle: bind_ground_truth(scenario) was not called before the first decision")
+            raise RuntimeError("oracle: bind_ground_truth was not called before the first decision")
         plan = self.plan
         geo = plan.geo
         searched = geo.pad(ctx.belief.searched)

@@ -1,4 +1,9 @@
-"""The paper's method: DMPC on the virtual BIN handed down the decision order (Algorithms 3-4)."""
+"""The paper's method: DMPC on the virtual BIN handed down the decision order (Algorithms 3-4).
+
+The first robot of a step starts the VBIN from its own BIN; each robot plans on the VBIN it
+receives, avoiding O(R_m), then sweeps its predicted windows in the VBIN and integrates it once
+for the next robot (docs/conventions.md#decision-order-and-the-vbin).
+"""
 
 from __future__ import annotations
 

@@ -68,3 +68,45 @@ def test_bin_rebuilt_from_paths_equals_the_robots_bin():
     rebuilt = bin_snapshots_from_paths(s.grid.obstacles, out.result.path_arrays(), PlannerConfig(), (0, 7, 20))
     for k, Q in out.bin_snapshots.items():
         assert np.array_equal(rebuilt[k], Q)
+
+
+class _Log:
+    """An observer that notes every hook (swarm.sim.Observer's protocol, without subclassing it)."""
+
+    def __init__(self, stop_at: int | None = None) -> None:
+        self.events: list[tuple] = []
+        self.stop_at = stop_at
+
+    def start(self, part, step, robot=None):
+        self.events.append(("start", part, step, robot))
+
+    def end(self, part, step, robot=None):
+        self.events.append(("end", part, step, robot))
+
+    def stop(self, steps, coverage):
+        return steps == self.stop_at
+
+
+def test_observer_sees_every_part_in_order_and_changes_nothing():
+    from swarm.sim import DECISIONS, SETUP, TURN, UPDATE
+
+    s = build_scenario("random:20x20:seed=2", robots=3, seed=4, steps=5)
+    log = _Log()
+    out = simulate(s, "proposed", observer=log)
+    assert out.result.paths == simulate(s, "proposed").result.paths
+    assert log.events[:4] == [("start", SETUP, 0, None), ("end", SETUP, 0, None),
+                              ("start", UPDATE, 0, None), ("end", UPDATE, 0, None)]
+    for step, record in enumerate(out.records):  # then per step: the chain, each turn in order, the update
+        turns = [e for rid in record.order for e in (("start", TURN, step, rid), ("end", TURN, step, rid))]
+        expected = [("start", DECISIONS, step, None), *turns, ("end", DECISIONS, step, None),
+                    ("start", UPDATE, step + 1, None), ("end", UPDATE, step + 1, None)]
+        at = 4 + step * len(expected)
+        assert log.events[at:at + len(expected)] == expected
+    assert len(log.events) == 4 + 5 * (2 + 2 * 3 + 2)
+
+
+def test_observer_can_end_a_run_early():
+    s = build_scenario("random:20x20:seed=2", robots=3, seed=4, steps=20)
+    full = simulate(s, "proposed").result
+    cut = simulate(s, "proposed", observer=_Log(stop_at=7)).result
+    assert cut.coverage == full.coverage[:8] and cut.paths == [p[:8] for p in full.paths]

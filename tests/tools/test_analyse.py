@@ -1,23 +1,26 @@
 """`swarm analyse`: a recording alone gives back the run's numbers, and its gaps."""
 
-import argparse
 import json
+from collections import Counter
+from pathlib import Path
 
 import msgpack
 import pytest
 from mcap.writer import CompressionType, Writer
 
 from swarm.net import protocol as P
+from swarm.net.recording_format import (KIND_LIVELINESS, MAP_ATTACHMENT, MESSAGE_ENCODING, RUN_METADATA,
+                                        channel_metadata)
+from swarm.cli import build_parser
 from tools import analyse
-from tools.recording import MAP_ATTACHMENT, MESSAGE_ENCODING, RUN_METADATA, read_recording
+from tools.export import plan_extras
+from tools.recording import RunIndex, read_recording
 
 PNG = b"\x89PNG\r\n\x1a\n"
 
 
 def run_analyse(*argv: str) -> int:
-    p = argparse.ArgumentParser(prog="swarm analyse")
-    analyse.add_arguments(p)
-    return analyse.run(p.parse_args(list(argv)))
+    return analyse.run(build_parser().parse_args(["analyse", *argv]))
 
 
 def rewrite(src, dst, keep=lambda i, r: True, extra=(), chunk_size=1 << 20, data=None, meta=None):
@@ -35,8 +38,7 @@ def rewrite(src, dst, keep=lambda i, r: True, extra=(), chunk_size=1 << 20, data
             if not keep(i, r):
                 continue
             if r.topic not in channels:
-                channels[r.topic] = w.register_channel(r.topic, MESSAGE_ENCODING, 0,
-                                                       {"zenoh.key": r.topic, "binswarm.kind": r.kind})
+                channels[r.topic] = w.register_channel(r.topic, MESSAGE_ENCODING, 0, channel_metadata(r.topic, r.kind))
             w.add_message(channels[r.topic], log_time=r.log_time, data=data(r) if data else r.data,
                           publish_time=r.publish_time, sequence=r.sequence)
         w.finish()
@@ -267,3 +269,71 @@ def test_a_robot_marked_dead_stops_its_path(recorded_run, tmp_path):
     assert r3["died_at"] == 19 and r3["path"] == result["robots"][3]["path"][:20]
     assert all("died_at" not in r for r in doc["robots"][:3])
     assert len(doc["coverage"]) == 31 and doc["coverage"][:20] == result["coverage"][:20]
+
+
+# ------------------------------------------------------------------------------ the shared index
+
+def test_the_index_holds_what_analyse_export_and_replay_read(recorded_run):
+    path, result = recorded_run
+    rec = read_recording(path)
+    index = RunIndex.of(rec)
+    events = index.contiguous_events()
+    assert [e.msg.step for e in events] == list(range(31)) and events[-1].msg.final
+    assert index.events() == dict(enumerate(events))
+    cells = 20 * 20
+    for k in range(30):  # per step: the event, and every robot's observation, token and move
+        s = index.steps[k]
+        assert set(s.observations) == set(s.moves) == {0, 1, 2, 3}
+        assert all(o.step == k and o.robot == i for i, o in s.observations.items())
+        assert all(m.msg.step == k and m.msg.robot == i and m.log_time >= s.event.log_time
+                   for i, m in s.moves.items())
+        order = [t.order for t in s.tokens.values()]
+        assert len(s.tokens) == 3 and set(s.tokens) == set(order[0][1:])  # all but the first get one
+        assert all(len(t.vbin_q) == cells * 8 for t in s.tokens.values())
+    assert index.done is not None and index.done.msg.result == result and index.done.log_time >= events[-1].log_time
+    joined = {key.rsplit("/", 1)[-1] for _, key, alive in index.liveliness if alive}
+    assert {"world", "recorder", "robot0", "robot1", "robot2", "robot3"} <= joined
+    # the accounting: every record once, every valid envelope once for its sender
+    envelopes = list(rec.envelopes())
+    assert sum(t.count for t in index.topics.values()) == len(rec.records)
+    assert sum(t.count for t in index.topics.values() if t.kind == KIND_LIVELINESS) == len(index.liveliness)
+    assert (index.first_time, index.last_time) == (rec.records[0].log_time, rec.records[-1].log_time)
+    assert index.kinds == Counter(e.kind for _, e in envelopes) and not index.unattributed
+    for sender, seqs in index.sender_seqs.items():
+        assert sorted(seqs) == sorted(e.seq for _, e in envelopes if e.sender == sender) == list(range(len(seqs)))
+    assert plan_extras(index) == {}  # a proposed run's tokens carry no binswarm plan
+
+
+def test_the_index_keeps_the_first_copy(recorded_run, tmp_path):
+    """A resent message (a restarted world announces its step again) does not replace the first:
+    the timing is measured from it, and replay checks the decisions made on it."""
+    path, _ = recorded_run
+    rec = read_recording(path)
+    step = next(r for r in rec.records if r.topic == P.key_step(rec.run) and envelope(r)["body"]["step"] == 4)
+    again = type(step)(step.topic, step.kind, step.log_time + 10**9, step.publish_time, step.sequence, step.data)
+    index = RunIndex.of(read_recording(rewrite(path, tmp_path / "again.mcap", extra=[again])))
+    assert index.steps[4].event.log_time == step.log_time
+    assert index.kinds["step"] == 32 and index.topics[step.topic].count == 32
+
+
+def test_a_binswarm_index_has_the_plans():
+    index = RunIndex.of(read_recording(DATA / "binswarm.mcap"))
+    plans = plan_extras(index)
+    assert len(plans) == 20 and all(k in index.steps for k in plans)
+    assert all(t.vbin_q is None for s in index.steps.values() for t in s.tokens.values())
+
+
+# ------------------------------------------------------------------------------ pinned analyses
+
+DATA = Path(__file__).parent / "data"
+
+
+@pytest.mark.parametrize("name", ["proposed", "binswarm", "segments"])
+def test_the_analysis_of_a_pinned_recording_is_byte_identical(name, tmp_path, monkeypatch, capsys):
+    """tests/tools/data holds three recordings (a proposed run, a binswarm run, a run in two
+    segments whose recorder was killed) and the JSON analyse wrote of each: a change to the
+    recording tools must leave it byte for byte the same, or say why it changes it."""
+    monkeypatch.chdir(DATA)  # the JSON names the file as given
+    out = tmp_path / "analysis.json"
+    assert run_analyse(f"{name}.mcap", "--json", str(out)) == 0
+    assert out.read_bytes() == (DATA / f"{name}.analysis.json").read_bytes()

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import base64
+import hashlib
 import json
 import shutil
 from collections import defaultdict
@@ -13,12 +14,14 @@ import numpy as np
 import pytest
 from mcap.reader import make_reader
 
+from swarm.cli import build_parser
 from swarm.net import protocol as P
-from swarm.planners.base import config_from_dict
+from swarm.planners.config import config_from_dict
 from swarm.planners.binswarm import RoutePlan
 from swarm.sim import bin_snapshots_from_paths
+from tests.conftest import Swarm
 from tools import export as X
-from tools.recording import read_recording
+from tools.recording import Logged, RunIndex, StepIndex, read_recording
 
 try:  # not a project dependency: used only as a second opinion when it happens to be installed
     import jsonschema
@@ -311,6 +314,16 @@ def test_events_log_joins_and_the_done_event(exported):
     assert ts == sorted(ts)
 
 
+def hand_made_run(rec, steps: list[tuple[int, P.StepMsg]], alive=(), plans=None, first_time=None,
+                  last_time=None) -> X._Run:
+    """An export of a 3x3 map over a hand-made index: the step events at their log times and the
+    liveliness changes as (log time, role, alive)."""
+    index = RunIndex(steps={k: StepIndex(k, event=Logged(t, k, m)) for k, (t, m) in enumerate(steps)},
+                     liveliness=[(t, P.key_alive("x", role), a) for t, role, a in alive],
+                     first_time=first_time, last_time=last_time)
+    return X._Run(rec, index, np.zeros((3, 3), bool), plans or {})
+
+
 def test_refusals_and_deaths_become_events_and_deletions():
     """The event and deletion logic on a hand-made run (a live run rarely refuses, never survives a death)."""
     steps = [P.StepMsg(0, [(0, 0), (2, 2)], [True, True], 0.5),
@@ -324,9 +337,10 @@ def test_refusals_and_deaths_become_events_and_deletions():
             return {}
 
     second = 10 ** 9  # log times are nanoseconds
-    run = X._Run(Rec(), np.zeros((3, 3), bool), [(100 + k * second, m) for k, m in enumerate(steps)], {}, [], {}, {},
-                 None, [(50, "robot0", True), (50, "robot1", True), (101 + second, "robot1", False),
-                        (100 + 2 * second - second // 10, "robot0", False)], 50, 102 + 2 * second)
+    run = hand_made_run(Rec(), [(100 + k * second, m) for k, m in enumerate(steps)],
+                        alive=[(50, "robot0", True), (50, "robot1", True), (101 + second, "robot1", False),
+                               (100 + 2 * second - second // 10, "robot0", False)],
+                        first_time=50, last_time=102 + 2 * second)
     texts = {m["message"]: m["level"] for _, _, m in X._events(run)}
     # robot 0 quit on the final event, though the recorder heard it a little before that event
     assert texts["robot0 left"] == X.LOG_INFO
@@ -344,8 +358,6 @@ def test_refusals_and_deaths_become_events_and_deletions():
 @pytest.fixture(scope="module")
 def binswarm_exported(tmp_path_factory):
     """A real recorded binswarm run (its tokens carry route plans, no VBIN) and its export."""
-    from tests.conftest import Swarm
-
     tmp = tmp_path_factory.mktemp("binswarm")
     s = Swarm(tmp)
     try:
@@ -412,8 +424,8 @@ def test_a_dead_binswarm_robot_loses_its_route_too():
 
     stride = 3 + 2
     plan = RoutePlan(0, ((1 * stride + 3,), (3 * stride + 1,)), ((1,), (1,)))  # cells (0, 2) and (2, 0)
-    run = X._Run(Rec(), np.zeros((3, 3), bool), [(100 + k, m) for k, m in enumerate(steps)], {}, [], {0: plan}, {},
-                 None, [], 50, 200)
+    run = hand_made_run(Rec(), [(100 + k, m) for k, m in enumerate(steps)], plans={0: plan}, first_time=50,
+                        last_time=200)
     scenes = [m for _, topic, m in X._step_stream(run) if topic == "/robots"]
     first = {e["id"]: e for e in scenes[0]["entities"]}
     # at step 0 the robots at (0, 0) and (2, 2) have not sensed (0, 2): its viewpoint still senses something
@@ -469,9 +481,7 @@ def test_a_truncated_recording_exports(recorded_run, tmp_path):
 
 
 def parse(argv: list[str]) -> argparse.Namespace:
-    p = argparse.ArgumentParser(prog="swarm export")
-    X.add_arguments(p)
-    return p.parse_args(argv)
+    return build_parser().parse_args(["export", *argv])
 
 
 def test_run_prints_one_summary_line(exported, tmp_path, capsys):
@@ -503,3 +513,42 @@ def test_refuses_to_overwrite_its_source(recorded_run, tmp_path, capsys):
     assert X.run(parse([str(src), "--foxglove", str(src)])) == 2
     assert len(capsys.readouterr().err.strip().splitlines()) == 1
     assert src.read_bytes() == before
+
+
+# ------------------------------------------------------------------------------ pinned exports
+
+DATA = Path(__file__).parent / "data"
+
+#: what the export of each recording in tests/tools/data holds (see export_digest): pinned, so
+#: that a change to the recording tools that changes what they export shows
+PINNED = {
+    "proposed": "014a8472541d0ed7b1606aba15b005fce296ff41c5c6799abac011519d730762",
+    "binswarm": "c0607e281d1172f522befa8ca35aff4c35ae4fb6e67e5c4e9e11b8c15c19434f",
+    "segments": "4a06bf9521450656138bc47316deb8940284ad5d033c82a5ea30bc1b82560918",
+}
+
+
+def export_digest(path: Path) -> str:
+    """A digest of an exported file's schemas, channels, messages and metadata: what it holds,
+    whatever its chunking and compression."""
+    h = hashlib.sha256()
+    with open(path, "rb") as f:
+        reader = make_reader(f)
+        summary = reader.get_summary()
+        for sid, s in sorted(summary.schemas.items()):
+            h.update(repr((sid, s.name, s.encoding, s.data)).encode())
+        for cid, c in sorted(summary.channels.items()):
+            h.update(repr((cid, c.topic, c.message_encoding, c.schema_id, sorted(c.metadata.items()))).encode())
+        for _, ch, m in reader.iter_messages(log_time_order=False):
+            h.update(repr((ch.topic, m.log_time, m.publish_time, m.sequence, m.data)).encode())
+        for md in reader.iter_metadata():
+            h.update(repr((md.name, sorted(md.metadata.items()))).encode())
+    return h.hexdigest()
+
+
+@pytest.mark.parametrize("name", sorted(PINNED))
+def test_the_export_of_a_pinned_recording_is_unchanged(name, tmp_path, monkeypatch):
+    monkeypatch.chdir(DATA)  # the export names its source as given
+    out = tmp_path / "foxglove.mcap"
+    summary = X.export_foxglove(f"{name}.mcap", out)
+    assert export_digest(out) == PINNED[name], summary.line()

@@ -2,14 +2,20 @@ import subprocess
 import sys
 import threading
 import time
+from pathlib import Path
 
+import msgpack
+import numpy as np
+import pytest
 import zenoh
+from mcap.reader import make_reader
 
-from swarm.net import protocol as P
 from swarm.cli import main
-from swarm.net.transport import free_port, open_session
+from swarm.net import protocol as P
 from swarm.net.recorder import McapSink, Sample
+from swarm.net.transport import free_port, open_session
 from tools.recording import read_recording
+from tools.replay import load, verify
 
 
 def test_verify_reproduces_every_decision(recorded_run, capsys):
@@ -22,8 +28,6 @@ def test_verify_reproduces_every_decision(recorded_run, capsys):
 def tampered_copy(src, dst, change):
     """Rewrite ``src`` with ``change(record) -> envelope dict | None`` applied to every sample; a
     changed envelope is re-signed with the run's secret (an authentic but wrong message)."""
-    import msgpack
-
     rec = read_recording(src)
     sink = McapSink(dst, rec.meta, rec.map_text)
     for r in rec.records:
@@ -62,7 +66,6 @@ def test_verify_catches_a_forged_move(recorded_run, tmp_path, capsys):
 
 def test_verify_catches_a_forged_vbin(recorded_run, tmp_path, capsys):
     path, _ = recorded_run
-    import numpy as np
 
     def change(r):
         if r.kind != "sample" or not r.topic.endswith("/token"):
@@ -129,8 +132,6 @@ def test_truncated_and_recovered(recorded_run, tmp_path, capsys):
     assert "truncated" in capsys.readouterr().out
     fixed = tmp_path / "fixed.mcap"
     assert main(["recover", str(cut), str(fixed)]) == 0
-    from mcap.reader import make_reader
-
     with open(fixed, "rb") as f:
         summary = make_reader(f).get_summary()
     assert summary.statistics.message_count == len(partial.records)
@@ -141,8 +142,6 @@ def test_truncated_and_recovered(recorded_run, tmp_path, capsys):
 
 def test_unsigned_forgeries_are_ignored(recorded_run, tmp_path, capsys):
     """A forged move without the run's signature is dropped like garbage: the run still verifies."""
-    import msgpack
-
     path, _ = recorded_run
     rec = read_recording(path)
     sink = McapSink(tmp_path / "spoofed.mcap", rec.meta, rec.map_text)
@@ -165,3 +164,16 @@ def test_bad_files_are_one_line(tmp_path, capsys):
                  ["recover", str(junk), str(tmp_path / "o.mcap")]):
         assert main(argv) == 2
         assert len(capsys.readouterr().err.strip().splitlines()) == 1
+
+
+#: the verdicts on the recordings in tests/tools/data (a proposed run, a binswarm run, a run in
+#: two segments whose recorder was killed), pinned: (decisions, tokens, skipped, first step of the
+#: unverified tail)
+PINNED = {"proposed": (60, 40, [], None), "binswarm": (60, 40, [], None), "segments": (12, 8, [], 4)}
+
+
+@pytest.mark.parametrize("name", sorted(PINNED))
+def test_the_verdict_on_a_pinned_recording_is_unchanged(name):
+    v = verify(load(Path(__file__).parent / "data" / f"{name}.mcap"))
+    assert v.ok and not v.mismatches
+    assert (v.decisions, v.tokens, v.skipped, v.unverified_tail) == PINNED[name]

@@ -8,19 +8,24 @@ the core (`swarm replay --verify`: every decision, or how many mismatch).
 
 from __future__ import annotations
 
+import argparse
 import csv
 import json
 import time
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
-from swarm.net.faults import parse_fault
-from swarm.planners.base import PlannerConfig
+from swarm.net.faults import FaultSpecError, parse_fault
+from swarm.net.supervisor import Supervisor, new_run_id
+from swarm.planners import PlannerConfig, planner_class
+from tools.bench.options import BenchError, planner_config, require_distributed, resolve_algorithms
+from tools.recording import read_recording
+from tools.replay import verify
 from world.scenario import build_scenario
-from swarm.net.supervisor import Supervisor, new_run_id, run_metadata
 
 DEFAULT_FAULTS = ("kill:robot1@40", "stop:robot2@40:1.5s", "restart:robot0@40", "kill:world@40",
                   "kill:recorder@40", "garbage:all@1", "drop:vbin:0.3", "delay:vbin:100")
+ROBOTS = 4
 
 
 @dataclass
@@ -36,11 +41,9 @@ class FaultRow:
     verified: str  # `swarm replay --verify` of the run's recording: "all N" decisions, or "M mismatches in N"
 
 
-def one_run(scenario, algorithm: str, params: list[str], config: PlannerConfig, faults, record: Path,
-            deadline: float | None):
+def one_run(scenario, algorithm: str, config: PlannerConfig, faults, record: Path, deadline: float | None):
     run_id = new_run_id()
-    sup = Supervisor(scenario, algorithm, params, run_id=run_id, faults=faults, record=str(record), deadline_s=deadline,
-                     record_meta=run_metadata(run_id, scenario, algorithm, config))
+    sup = Supervisor(scenario, algorithm, config, run_id=run_id, faults=faults, record=str(record), deadline_s=deadline)
     t0 = time.perf_counter()
     result = sup.run()
     return result, time.perf_counter() - t0, sup.events
@@ -48,25 +51,22 @@ def one_run(scenario, algorithm: str, params: list[str], config: PlannerConfig, 
 
 def verified(record: Path) -> str:
     """The recording re-run with the core, in a few words."""
-    from tools.recording import read_recording
-    from tools.replay import verify
-
     v = verify(read_recording(record))
     text = f"all {v.decisions}" if v.ok else f"{len(v.mismatches)} mismatches in {v.decisions}"
     return text if v.unverified_tail is None else f"{text}, to step {v.unverified_tail} (cut there)"
 
 
 def run_fault_bench(specs: tuple[str, ...], map_spec: str, robots: int, steps: int, algorithm: str, out: Path,
-                    params: list[str], config: PlannerConfig, deadline: float | None = None) -> list[FaultRow]:
+                    config: PlannerConfig, deadline: float | None = None) -> list[FaultRow]:
     out.mkdir(parents=True, exist_ok=True)
     scenario = build_scenario(map_spec, robots=robots, steps=steps, seed=3)
     faults = [parse_fault(s, robots) for s in specs]
-    clean, clean_s, _ = one_run(scenario, algorithm, params, config, [], out / "clean.mcap", deadline)
+    clean, clean_s, _ = one_run(scenario, algorithm, config, [], out / "clean.mcap", deadline)
     rows = [FaultRow("none", clean_s, clean.coverage[-1], 0.0, 0.0, True, [], 0, verified(out / "clean.mcap"))]
     print(format_row(rows[0]), flush=True)
     for spec, fault in zip(specs, faults):
         name = spec.replace(":", "_").replace("@", "_").replace("/", "_")
-        result, secs, events = one_run(scenario, algorithm, params, config, [fault], out / f"{name}.mcap", deadline)
+        result, secs, events = one_run(scenario, algorithm, config, [fault], out / f"{name}.mcap", deadline)
         rows.append(FaultRow(spec, secs, result.coverage[-1], secs - clean_s, result.coverage[-1] - clean.coverage[-1],
                              result.paths == clean.paths, sorted(result.died_at), len(events),
                              verified(out / f"{name}.mcap")))
@@ -89,3 +89,25 @@ def format_row(r: FaultRow) -> str:
     return (f"{r.fault:<22} {r.seconds:>6.2f} {r.extra_s:>+8.2f} {100 * r.coverage:>10.2f} "
             f"{100 * r.coverage_delta:>+9.2f}  {'yes' if r.same_paths else 'no':<10}  {str(r.died or '-'):<6}  "
             f"{r.verified}")
+
+
+def run(args: argparse.Namespace) -> int:
+    """`swarm bench --faults [LIST]`: each fault (default: one of each kind) against a clean run."""
+    specs = DEFAULT_FAULTS if args.faults == "default" else tuple(x for x in args.faults.split(",") if x)
+    try:
+        for spec in specs:
+            parse_fault(spec, ROBOTS)
+    except FaultSpecError as e:
+        raise BenchError(str(e)) from None
+    if args.fault_steps < 1:
+        raise BenchError("--fault-steps must be >= 1")
+    algorithm = resolve_algorithms(args.algorithms, ["proposed"])[0]
+    require_distributed([algorithm], "--faults")
+    config = planner_config(args)
+    deadline = planner_class(algorithm).step_deadline_s  # the swarm's default for this planner
+    print(f"Faults in a real swarm: {algorithm}, {ROBOTS} robots, {args.swarm_map}, {args.fault_steps} steps, "
+          f"deadline {deadline:g} s; each run against the clean one")
+    print(HEADER)
+    run_fault_bench(specs, args.swarm_map, ROBOTS, args.fault_steps, algorithm, Path(args.out) / "faults", config)
+    print(f"wrote {Path(args.out) / 'faults'}/faults.csv, faults.json and the recordings")
+    return 0

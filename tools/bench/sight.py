@@ -12,6 +12,7 @@ runs in the bench only.
 
 from __future__ import annotations
 
+import argparse
 import csv
 import dataclasses
 import json
@@ -25,7 +26,11 @@ import numpy as np
 
 from swarm.core.belief import Belief
 from swarm.core.geometry import dilate
-from swarm.planners.base import Decision, DecisionContext, Planner, PlannerConfig
+from swarm.planners import Decision, DecisionContext, Planner, PlannerConfig, make_planner
+from tools.bench.options import BenchError, check_loadable, check_trials, planner_config, resolve_jobs, typed_command
+from tools.bench.rows import resolve_rows, twin_groups
+from tools.bench.trials import progress, run_tasks, run_trials
+from tools.plots import pyplot
 
 FORMAT = "binswarm.bench.sight/1"
 ALL = None  # sight: the whole map
@@ -70,6 +75,7 @@ class SightPlanner(Planner):
     """A planner deciding on its belief plus the true obstacles within ``sight`` cells of it."""
 
     distributed = False  # it reads the ground truth
+    reads_ground_truth = True
 
     def __init__(self, inner: Planner, sight: int | None) -> None:
         self.inner = inner
@@ -78,8 +84,8 @@ class SightPlanner(Planner):
         self.sight = sight
         self.truth: np.ndarray | None = None
 
-    def bind_ground_truth(self, scenario) -> None:
-        self.truth = np.asarray(scenario.grid.obstacles, bool)
+    def bind_ground_truth(self, obstacles: np.ndarray, starts: np.ndarray, seed: int, budget: int) -> None:
+        self.truth = np.asarray(obstacles, bool)
 
     def _seeing(self, ctx: DecisionContext) -> DecisionContext:
         if self.truth is None:
@@ -96,9 +102,6 @@ class SightPlanner(Planner):
 def run_sight_batch(row, sight: int | None | str, trials: Sequence[int], config: PlannerConfig, extend: int) -> dict:
     """Steps to 100 % of all cells of each trial: binswarm with ``sight``, or the oracle for
     ``sight == ORACLE`` (worker; module level so that it pickles)."""
-    from swarm.planners import make_planner
-    from tools.bench.tables import run_trials
-
     out = []
     for trial in trials:
         if sight == ORACLE:
@@ -138,9 +141,7 @@ def format_text(rows: list, sights: list[int | None], table: dict, trials: int, 
 def plot_sight(path: Path, rows: list, sights: list[int | None], table: dict, trials: int) -> None:
     """Median steps to 100 % against how far binswarm sees obstacles, one line per row, with the
     oracle's median as a dashed line of the same colour: where the line crosses 1.15x the oracle is
-    what the issue's goal would need."""
-    from tools.plots import pyplot
-
+    what a goal of 1.15x the oracle would need."""
     plt = pyplot()
     fig, ax = plt.subplots(figsize=(6.4, 4.2))
     xs = list(range(len(sights)))
@@ -167,15 +168,13 @@ def plot_sight(path: Path, rows: list, sights: list[int | None], table: dict, tr
 def run_sight_bench(rows: list, sights: list[int | None], trials: int, config: PlannerConfig, extend: int,
                     jobs: int, out: Path, quiet: bool, command: str, plots: bool = True) -> dict:
     """Run every (row, sight) and the oracle over ``trials`` instances; print and write the table."""
-    from tools.bench.tables import _progress, run_tasks
-
     started = time.perf_counter()
     chunk = 5
     tasks = [(row, sight, list(range(lo, min(lo + chunk, trials))))
              for row in rows for sight in [*sights, ORACLE] for lo in range(0, trials, chunk)]
     tasks.sort(key=lambda t: -t[0].cost())
     steps: dict[tuple[str, object], dict[int, int | None]] = {}
-    bar = _progress(len(rows) * (len(sights) + 1) * trials, quiet)
+    bar = progress(len(rows) * (len(sights) + 1) * trials, quiet)
     try:
         work = [((row.row_id, sight), (row, sight, ts, config, extend)) for row, sight, ts in tasks]
         for key, res in run_tasks(run_sight_batch, work, jobs):
@@ -209,3 +208,19 @@ def run_sight_bench(rows: list, sights: list[int | None], trials: int, config: P
         written.append(out / "sight.png")
     print(f"wrote {', '.join(map(str, written))}; {wall:.1f} s wall with {jobs} job{'s' if jobs != 1 else ''}")
     return doc
+
+
+def run(args: argparse.Namespace) -> int:
+    """`swarm bench --sight LIST` on the rows of ``--tables``/``--rows``, ``--trials`` instances each."""
+    try:
+        sights = parse_sight(args.sight)
+    except ValueError as e:
+        raise BenchError(str(e)) from None
+    check_trials(args)
+    jobs = resolve_jobs(args)
+    rows = [row for row, _ in twin_groups(resolve_rows(args)[1])]  # twins share their instances
+    check_loadable([SIGHT_ALGORITHM, ORACLE])
+    config = planner_config(args)
+    run_sight_bench(rows, sights, args.trials, config, args.extend, jobs, Path(args.out) / "sight", args.quiet,
+                    typed_command(), plots=not args.no_plots)
+    return 0

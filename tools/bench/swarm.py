@@ -9,6 +9,7 @@ step event). Start-up is the time from launch until every robot's liveliness tok
 
 from __future__ import annotations
 
+import argparse
 import csv
 import json
 import logging
@@ -18,15 +19,16 @@ from pathlib import Path
 
 import numpy as np
 
-from swarm.planners import PlannerConfig
 from swarm.core.result import RunResult
-from world.scenario import build_scenario
+from swarm.net.supervisor import Supervisor, new_run_id
+from swarm.planners import PlannerConfig
 from swarm.sim import simulate
-from swarm.net.supervisor import Supervisor, new_run_id, run_metadata
+from tools.bench.options import (DEFAULT_SWARM_MAP, BenchError, int_list, planner_config, require_distributed,
+                                 resolve_algorithms)
+from world.scenario import build_scenario
 
 log = logging.getLogger(__name__)
 
-DEFAULT_SIZES = (2, 4, 8, 16, 32)
 PHASES = ("sense", "exchange", "chain_ms", "move_ms", "step_ms")
 
 
@@ -48,11 +50,10 @@ def in_process_step_ms(scenario, algorithm: str, config: PlannerConfig | None) -
     return float(np.median(np.diff(stamps))) * 1e3 if len(stamps) > 1 else float("nan")
 
 
-def swarm_run(scenario, algorithm: str, params: list[str], record: str | None,
+def swarm_run(scenario, algorithm: str, record: str | None,
               config: PlannerConfig | None = None) -> tuple[Supervisor, RunResult]:
     run_id = new_run_id()
-    sup = Supervisor(scenario, algorithm, params, run_id=run_id, join_timeout_s=120.0, record=record,
-                     record_meta=run_metadata(run_id, scenario, algorithm, config or PlannerConfig()))
+    sup = Supervisor(scenario, algorithm, config or PlannerConfig(), run_id=run_id, join_timeout_s=120.0, record=record)
     return sup, sup.run()
 
 
@@ -61,10 +62,10 @@ def median_step_ms(sup: Supervisor) -> float:
     return float(np.median([t["step_ms"] for t in timing]))
 
 
-def measure(robots: int, steps: int, algorithm: str, map_spec: str, params: list[str],
+def measure(robots: int, steps: int, algorithm: str, map_spec: str,
             config: PlannerConfig | None = None, record_dir: Path | None = None) -> SwarmRow:
     scenario = build_scenario(map_spec, robots=robots, steps=steps, seed=robots)
-    sup, result = swarm_run(scenario, algorithm, params, None)
+    sup, result = swarm_run(scenario, algorithm, None, config)
     ref = simulate(scenario, algorithm, config).result
     timing = sup.timing[1:] or sup.timing  # step 0 includes the first-message warm-up (also below)
     med = {k: float(np.median([t.get(k, 0.0) for t in timing])) for k in PHASES}
@@ -72,24 +73,22 @@ def measure(robots: int, steps: int, algorithm: str, map_spec: str, params: list
     startup = (sup.ready_at - sup.started_at) if sup.ready_at else float("nan")
     recorded = None
     if record_dir is not None:
-        rec, _ = swarm_run(scenario, algorithm, params, str(record_dir / f"swarm-{robots}.mcap"), config)
+        rec, _ = swarm_run(scenario, algorithm, str(record_dir / f"swarm-{robots}.mcap"), config)
         recorded = median_step_ms(rec)
     return SwarmRow(robots, steps, startup, med, p95, in_process_step_ms(scenario, algorithm, config),
                     result.paths == ref.paths, recorded)
 
 
 def run_swarm_bench(sizes: tuple[int, ...], steps: int, algorithm: str, out: Path,
-                    map_spec: str = "random:40x40:seed=1", params: list[str] | None = None,
-                    config: PlannerConfig | None = None, record: bool = False) -> list[SwarmRow]:
-    """``params`` are the algorithm options as argv for the world; ``config`` the same, parsed.
-
-    With ``record`` every size runs a second time with the recorder on (files in ``out``).
-    """
+                    map_spec: str = DEFAULT_SWARM_MAP, config: PlannerConfig | None = None,
+                    record: bool = False) -> list[SwarmRow]:
+    """One real swarm per size against the in-process step; with ``record`` every size runs a
+    second time with the recorder on (files in ``out``)."""
     rows = []
     out.mkdir(parents=True, exist_ok=True)
     for n in sizes:
         log.info("swarm bench: %d robots", n)
-        rows.append(measure(n, steps, algorithm, map_spec, params or [], config, out if record else None))
+        rows.append(measure(n, steps, algorithm, map_spec, config, out if record else None))
         print(format_row(rows[-1]), flush=True)
     write(rows, out, algorithm, map_spec)
     return rows
@@ -126,3 +125,22 @@ def write(rows: list[SwarmRow], out: Path, algorithm: str, map_spec: str) -> Non
                         "" if r.recorded_step_ms is None else f"{r.recorded_step_ms:.3f}"])
     (out / "swarm.json").write_text(json.dumps({"algorithm": algorithm, "map": map_spec,
                                                 "rows": [r.__dict__ for r in rows]}, indent=1))
+
+
+def run(args: argparse.Namespace) -> int:
+    """`swarm bench --swarm`: every ``--swarm-robots`` size for each of ``--algorithms`` (default proposed)."""
+    sizes = int_list(args.swarm_robots, "--swarm-robots")
+    if any(n < 1 for n in sizes) or args.swarm_steps < 1:
+        raise BenchError("--swarm-robots must be >= 1 and --swarm-steps >= 1")
+    algorithms = resolve_algorithms(args.algorithms, ["proposed"])
+    require_distributed(algorithms, "--swarm")
+    config = planner_config(args)
+    t0 = time.perf_counter()
+    for algorithm in algorithms:
+        print(f"Real swarm, {algorithm}, {args.swarm_map}, {args.swarm_steps} steps; ms median/p95 per step "
+              "(slowest robot per phase); in-process = `swarm sim` step on the same scenario")
+        print(HEADER)
+        run_swarm_bench(tuple(sizes), args.swarm_steps, algorithm, Path(args.out) / algorithm,
+                        map_spec=args.swarm_map, config=config, record=args.swarm_record)
+    print(f"wrote {Path(args.out)}/<algorithm>/swarm.csv, swarm.json; {time.perf_counter() - t0:.1f} s")
+    return 0

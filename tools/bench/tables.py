@@ -1,59 +1,24 @@
-"""`swarm bench`: the paper's Tables III and IV on seeded generated maps, and `--timing`.
+"""`swarm bench` (the default mode): the paper's Tables III and IV on seeded generated maps.
 
-Tables (the default mode)
--------------------------
 * Table III: 20x20, 45 steps, 60 targets, N = 2, 3, 4, 5 robots.
 * Table IV: 4 robots, 50 targets, W x H = 20x20/45, 40x20/90, 40x30/135, 40x40/180 steps
   (W columns, H rows).
 
-Trial ``i`` of every row runs on the generated map ``random:WxH:seed={1000+i}`` with scenario
-seed ``i`` (starts and targets are drawn from that seed by :func:`world.scenario.build_scenario`),
-so every algorithm sees exactly the same instances; the JSON output records them per trial.
-Work is split into (row, algorithm, batch of ``--chunk`` trials) tasks run in a spawn-context
-process pool. The default algorithms are all registered ones, the known-map ``oracle`` (the
-achievable bound) included. Per (row, algorithm) we report Cov_ave %, Std (fraction, N-1),
-Suc_ave % (the paper's eqs. 24-26) and free coverage at the paper's step limit; median steps to
-95 %/100 % free coverage and median / mean steps to 100 % of *all* cells (obstacle cells count:
-they are searched when sensed from a neighbour; generated maps make every cell coverable), each
-over the runs that reach it (with how many did); and the mean planner decision time per robot
-per step within the limit.
-
-Steps past the limit: every trial runs once with ``--extend`` (3) times the paper's step budget
-and stops as soon as the limit is passed and every cell is searched (nothing can change after
-that). The numbers at the limit are read off that run: a planner's first ``limit`` decisions do
-not depend on the budget -- except for planners that read it (``reads_budget``: the oracle and binswarm),
-which get a run with the paper's budget for them and, if that run did not search everything,
-a second run with the extended budget for the steps-to numbers. Rows that share maps, robots and
-steps and differ only in the number of targets (Table III N = 4 and Table IV 20x20) share their
-runs: no planner sees the targets, so only Suc is recomputed per row. Per table, a side-by-side
-table puts ``binswarm``, ``frontier``, ``proposed`` and ``oracle`` (those that ran) next to each
-other with the naive bound ceil((cells - 9 N) / (5 N)).
+Every algorithm runs the same trials (tools/bench/trials.py), split into (row, algorithm, batch
+of ``--chunk`` trials) tasks in a process pool; the default algorithms are all registered ones,
+the known-map ``oracle`` (the achievable bound) included. Per (row, algorithm) we report Cov_ave %,
+Std (fraction, N-1), Suc_ave % (the paper's eqs. 24-26) and free coverage at the paper's step
+limit; median steps to 95 %/100 % free coverage and median / mean steps to 100 % of *all* cells
+(obstacle cells count: they are searched when sensed from a neighbour; generated maps make every
+cell coverable), each over the runs that reach it (with how many did); and the mean decision time
+per robot per step within the limit. Runs go on to ``--extend`` times the limit for the steps-to
+numbers. Rows that share maps, robots and steps and differ only in the number of targets (Table
+III N = 4 and Table IV 20x20) share their runs: no planner sees the targets, so only Suc is
+recomputed per row. Per table, a side-by-side table puts ``binswarm``, ``frontier``, ``proposed``
+and ``oracle`` (those that ran) next to each other with the naive bound ceil((cells - 9 N) / (5 N)).
 
 The paper's maps are not published ("complex obstacles with narrow passages"), so our numbers
 come from different maps; the paper's are printed beside ours for reference (tools/paper.py).
-
-Timing (`--timing`)
--------------------
-For each grid x robot count (combos where the robots' windows would cover more than half the
-map are skipped) one seeded scenario runs ``--timing-steps`` steps in *this* process (no pool, so
-nothing competes for the CPU). The loop is :func:`swarm.sim.simulate`'s, written out here
-with :func:`swarm.sim.decide_step` and :func:`swarm.sim.share` so each part can be timed with
-``time.perf_counter``:
-
-* per robot decision: one ``Planner.decide`` call (for ``proposed`` this includes planning on
-  the VBIN and the VBIN update handed to the next robot; the first robot's call also carries
-  ``begin_step``, the VBIN copy);
-* per swarm step: the whole decision chain (order, legality, every robot's decision) plus
-  sharing the observations and the BIN update, i.e. one full lockstep step except the world's
-  own work (sensing and move arbitration).
-
-The loop reproduces ``simulate`` exactly (the tests check identical coverage), and the paper's
-6.7 ms per robot decision (MATLAB, 2.9 GHz) is printed beside ours. Benchmarks are not tests:
-nothing here asserts timings.
-
-The other modes live in their own modules: ``--swarm`` (tools/bench_swarm.py), ``--faults``
-(tools/bench_faults.py) and ``--sight`` (tools/bench_sight.py: binswarm knowing the true
-obstacles further than its robots sensed, against the oracle).
 """
 
 from __future__ import annotations
@@ -67,322 +32,33 @@ import os
 import platform
 import sys
 import time
-from dataclasses import dataclass
-from functools import lru_cache
 from pathlib import Path
-from typing import Any, Callable, Iterable, Iterator, Sequence
+from typing import Any, Iterable, Sequence
 
 import numpy as np
 
-from swarm.planners.base import Decision, DecisionContext, Planner, PlannerConfig
-from tools.paper import PAPER_ALGORITHMS, PAPER_DECISION_MS, TABLE3, TABLE3_SETUP, TABLE4, TABLE4_SETUP, paper_result
+from swarm.core.metrics import aggregate
+from swarm.planners import ALGORITHMS
+from swarm.planners.oracle import naive_bound
+from tools.bench.options import (EXTEND, BenchError, check_loadable, check_trials, jsonable_args, planner_config,
+                                 resolve_algorithms, resolve_jobs, typed_command)
+from tools.bench.rows import MAP_SEED_BASE, Row, resolve_rows, twin_groups
+from tools.bench.trials import progress, run_batch, run_tasks
+from tools.paper import PAPER_ALGORITHMS, TABLE3_SETUP, TABLE4_SETUP, paper_result
+from tools.plots import pyplot
 
 FORMAT = "binswarm.bench/1"
-TIMING_FORMAT = "binswarm.timing/1"
-MAP_SEED_BASE = 1000  # trial i runs on random:WxH:seed={MAP_SEED_BASE + i}
-DEFAULT_OUT = "out/bench"
-DEFAULT_TRIALS = 50
-DEFAULT_CHUNK = 10
-EXTEND = 3  # runs go on to this many times the paper's step limit, for the steps-to columns
-DEFAULT_TIMING_GRIDS = "20x20,40x40,100x100,200x200"
-DEFAULT_TIMING_ROBOTS = "2,4,8,16,50"
-DEFAULT_TIMING_STEPS = 30
-TIMING_TARGET_ROBOT_MS = 0.35  # proposed, L = 3, 40x40, per robot decision
-TIMING_TARGET_STEP_MS = 2.0  # proposed, L = 3, 40x40, per 4-robot swarm step incl. the BIN update
-EXIT_USAGE = 2
-EXIT_FAILURE = 1
 DASH = "—"
-
-
-class BenchError(ValueError):
-    """Bad bench input; str() is one line (run() prints it and returns exit code 2)."""
-
-
-class AlgorithmUnavailable(RuntimeError):
-    """A registered algorithm whose module cannot be imported (exit code 1)."""
-
-
-# --------------------------------------------------------------------------- rows
-
-
-@dataclass(frozen=True)
-class Row:
-    """One row of Table III or IV: the setting every trial and algorithm of the row shares."""
-
-    table: int
-    width: int
-    height: int
-    steps: int
-    robots: int
-    targets: int
-
-    @property
-    def size(self) -> str:
-        return f"{self.width}x{self.height}"
-
-    @property
-    def key(self) -> int | tuple[int, int]:
-        """The paper's row key: N for Table III, (W, H) for Table IV."""
-        return self.robots if self.table == 3 else (self.width, self.height)
-
-    @property
-    def label(self) -> str:
-        return f"N={self.robots}" if self.table == 3 else self.size
-
-    @property
-    def row_id(self) -> str:
-        """What ``--rows`` matches: ``3:N`` for Table III, ``4:WxH`` for Table IV."""
-        return f"3:{self.robots}" if self.table == 3 else f"4:{self.size}"
-
-    def map_spec(self, trial: int) -> str:
-        return f"random:{self.size}:seed={MAP_SEED_BASE + trial}"
-
-    def cost(self) -> float:
-        """Rough relative cost of one run, to submit the biggest tasks first."""
-        return self.steps * self.robots * (1.0 + self.width * self.height / 400.0)
-
-
-def table_rows(table: int) -> list[Row]:
-    if table == 3:
-        s = TABLE3_SETUP
-        return [Row(3, s["width"], s["height"], s["steps"], n, s["targets"]) for n in TABLE3]
-    if table == 4:
-        s = TABLE4_SETUP
-        return [Row(4, w, h, steps, s["robots"], s["targets"]) for (w, h), (steps, _) in TABLE4.items()]
-    raise BenchError(f"--tables: unknown table {table}: choose 3 and/or 4")
-
-
-def select_rows(tables: Sequence[int], rows: Sequence[str] | None = None) -> list[Row]:
-    """The rows of the chosen tables, optionally restricted to ``rows`` ids (``3:4``, ``4:40x20``)."""
-    out = [r for t in tables for r in table_rows(t)]
-    if rows:
-        known = {r.row_id: r for t in (3, 4) for r in table_rows(t)}
-        for rid in rows:
-            if rid not in known:
-                raise BenchError(f"--rows: unknown row {rid!r}: choose from {', '.join(known)}")
-        out = [r for r in out if r.row_id in set(rows)]
-        if not out:
-            raise BenchError(f"--rows {','.join(rows)} selects no row of --tables {','.join(map(str, tables))}")
-    return out
-
-
-# --------------------------------------------------------------------------- timed planner
-
-
-class TimedPlanner(Planner):
-    """Wraps a planner and records the wall time of every ``decide`` call (seconds).
-
-    ``begin_step`` (run by the first robot of a step's order) is added to that robot's decision,
-    since it is part of what that robot computes before moving.
-    """
-
-    def __init__(self, inner: Planner) -> None:
-        self.inner = inner
-        self.config = inner.config
-        self.name = inner.name  # type: ignore[misc]
-        self.distributed = inner.distributed  # type: ignore[misc]
-        self.times: list[float] = []
-        self._pending = 0.0
-
-    def begin_step(self, token, ctx: DecisionContext) -> None:
-        t = time.perf_counter()
-        self.inner.begin_step(token, ctx)
-        self._pending += time.perf_counter() - t
-
-    def decide(self, ctx: DecisionContext, token, legal: np.ndarray) -> Decision:
-        t = time.perf_counter()
-        decision = self.inner.decide(ctx, token, legal)
-        self.times.append(time.perf_counter() - t + self._pending)
-        self._pending = 0.0
-        return decision
-
-    def __getattr__(self, name: str) -> Any:  # anything else a planner exposes
-        if name == "inner":
-            raise AttributeError(name)
-        return getattr(self.inner, name)
-
-
-# --------------------------------------------------------------------------- one batch (worker)
-
-
-@lru_cache(maxsize=512)
-def _grid(spec: str):
-    from world.maps import load_map
-
-    return load_map(spec)
 
 
 def _median(values: Sequence[float]) -> float | None:
     return float(np.median(values)) if len(values) else None
 
 
-def reads_budget(algorithm: str) -> bool:
-    """Whether a planner's decisions depend on the step budget (``Planner.reads_budget``: the
-    known-map ``oracle`` and ``binswarm``); every other planner decides the same whatever the budget."""
-    from swarm.planners import planner_class
-
-    return planner_class(algorithm).reads_budget
-
-
-def _jsonable(value: Any) -> Any:
-    try:
-        json.dumps(value)
-        return value
-    except (TypeError, ValueError):
-        return None
-
-
-def run_trial(row: Row, algorithm: str, trial: int, config: PlannerConfig | None = None,
-              extend: int = EXTEND) -> tuple[dict, Any]:
-    """One trial of ``algorithm`` on ``row``: (JSON-able record, RunMetrics); see :func:`run_trials`."""
-    record, m, _ = run_trials(row, algorithm, trial, config, extend)
-    return record, m
-
-
-def run_trials(row: Row, algorithm: str, trial: int, config: PlannerConfig | None = None, extend: int = EXTEND,
-               twins: Sequence[Row] = (), make: Callable[[], Planner] | None = None
-               ) -> tuple[dict, Any, dict[str, tuple[dict, Any]]]:
-    """One trial of ``algorithm`` on ``row``: (JSON-able record, RunMetrics, the same for each twin).
-
-    The run goes on to ``extend`` times the paper's step limit, so that the steps to 95/99/100 %
-    (free cells) and to 100 % of all cells can be read past the limit; it stops as soon as every
-    cell is searched and the limit is passed (nothing can change after that). Cov, Suc, free
-    coverage, distance, turns, revisits and the decision time are read at the paper's limit,
-    from the same run: a planner's first ``limit`` decisions do not depend on the budget.
-    A planner that reads the budget (``reads_budget``: the oracle, binswarm) gets a run with the paper's
-    budget for those, and a second one with the extended budget for the steps-to numbers unless
-    the first one already searched every cell.
-
-    ``twins``: rows with the same maps, robots and steps that differ only in the number of targets
-    (Table III N = 4 and Table IV 20x20). Planners never see the targets (a belief holds searched
-    cells and obstacles only), so the paths are the same and only Suc is recomputed for each twin
-    from these paths and its own targets: one simulation serves both rows.
-    """
-    import dataclasses as dc
-
-    from swarm.core.metrics import free_coverage_curve, run_metrics, steps_to
-    from swarm.planners import make_planner
-    from world.scenario import build_scenario
-    from world.maps import reachable_mask
-
-    config = config or PlannerConfig()
-    make = make or (lambda: make_planner(algorithm, config))  # ``make``: a planner built another way (--sight)
-    spec = row.map_spec(trial)
-    grid = _grid(spec)
-    limit = row.steps
-
-    def scenario_with(steps: int):
-        return build_scenario(spec, robots=row.robots, steps=steps, seed=trial, targets=row.targets, grid=grid)
-
-    scenario = scenario_with(extend * limit)
-    started, cpu_started = time.perf_counter(), time.process_time()
-    planner = TimedPlanner(make())
-    if reads_budget(algorithm):
-        at_limit = timed_run(scenario_with(limit), algorithm, config, planner)
-        runs = [at_limit]
-        if at_limit["coverage"][-1] >= 1.0:
-            long = at_limit
-        else:
-            long = timed_run(scenario, algorithm, config, TimedPlanner(make()), stop_covered_after=limit)
-            runs.append(long)
-    else:
-        at_limit = long = timed_run(scenario, algorithm, config, planner, stop_covered_after=limit)
-        runs = [at_limit]
-    wall, cpu = time.perf_counter() - started, time.process_time() - cpu_started
-    reach = reachable_mask(grid, scenario.starts)
-    paths = [np.asarray(p, dtype=np.int64) for p in at_limit["paths"]]
-    m = run_metrics(paths, grid.obstacles, scenario.targets, limit, reachable=reach)
-    coverage = at_limit["coverage"][:limit + 1]
-    free_curve = free_coverage_curve(paths, grid.obstacles, limit, reach)
-    steps_run = len(long["coverage"]) - 1
-    long_paths = [np.asarray(p, dtype=np.int64) for p in long["paths"]]
-    long_free = free_coverage_curve(long_paths, grid.obstacles, steps_run, reach)
-    m = dc.replace(m, steps_to_95=steps_to(long_free, 0.95), steps_to_99=steps_to(long_free, 0.99),
-                   steps_to_100=steps_to(long_free, 1.0))
-    warnings = []
-    if abs(m.cov - coverage[-1]) > 1e-9:
-        warnings.append(f"{algorithm} {row.row_id} trial {trial}: coverage from paths {m.cov:.6f} "
-                        f"!= simulator's {coverage[-1]:.6f}")
-    times = planner.times[: row.robots * limit]  # decisions within the paper's limit
-    inner = getattr(planner, "inner", None)
-    record = {
-        "trial": trial,
-        "map": spec,
-        "seed": trial,
-        "starts": [[int(r), int(c)] for r, c in scenario.starts],
-        "targets": [[int(r), int(c)] for r, c in scenario.targets],
-        "free_cells_reachable": int(reach.sum()),
-        "cov": m.cov,
-        "free_cov": m.free_cov,
-        "suc": m.suc,
-        "targets_found": int(round(m.suc * len(scenario.targets))),
-        "extended_steps": extend * limit,
-        "steps_run": steps_run,
-        "steps_to_95": m.steps_to_95,
-        "steps_to_99": m.steps_to_99,
-        "steps_to_100": m.steps_to_100,
-        "steps_to_100_all": steps_to(long["coverage"], 1.0),
-        "steps_to_95_total": steps_to(long["coverage"], 0.95),
-        "revisit": m.revisit,
-        "distance": m.distance,
-        "turns": m.turns,
-        "decisions": len(times),
-        "decision_ms_mean": 1e3 * float(np.mean(times)) if times else None,
-        "decision_ms_total": 1e3 * float(np.sum(times)),
-        "setup_ms": 1e3 * sum(r["setup_s"] for r in runs),
-        "runs": len(runs),
-        "planner_info": _jsonable(getattr(inner, "info", None)),
-        "wall_s": wall,
-        "cpu_s": cpu,
-        "coverage": [round(float(x), 6) for x in coverage],
-        "free_coverage": [round(float(x), 6) for x in free_curve],
-        "warnings": warnings,
-    }
-    twin_results: dict[str, tuple[dict, Any]] = {}
-    for twin in twins:
-        if (twin.width, twin.height, twin.steps, twin.robots) != (row.width, row.height, row.steps, row.robots):
-            raise ValueError(f"row {twin.row_id} is no twin of {row.row_id}")
-        targets = build_scenario(spec, robots=row.robots, steps=limit, seed=trial, targets=twin.targets,
-                                 grid=grid).targets
-        tm = run_metrics(paths, grid.obstacles, targets, limit, reachable=reach)
-        tm = dc.replace(tm, steps_to_95=m.steps_to_95, steps_to_99=m.steps_to_99, steps_to_100=m.steps_to_100)
-        twin_results[twin.row_id] = (record | {
-            "targets": [[int(r), int(c)] for r, c in targets], "suc": tm.suc,
-            "targets_found": int(round(tm.suc * len(targets))), "same_run_as": row.row_id,
-            "wall_s": 0.0, "cpu_s": 0.0}, tm)
-    return record, m, twin_results
-
-
-def run_batch(row: Row, algorithm: str, trials: Sequence[int], config: PlannerConfig | None = None,
-              extend: int = EXTEND, twins: Sequence[Row] = ()) -> dict:
-    """A pool task: several trials of one (row, algorithm) and its twins. Top-level so spawn can pickle it."""
-    records, metrics = [], []
-    twin_out: dict[str, dict[str, list]] = {t.row_id: {"records": [], "metrics": []} for t in twins}
-    for i in trials:
-        rec, m, tw = run_trials(row, algorithm, i, config, extend, twins)
-        records.append(rec)
-        metrics.append(m)
-        for rid, (trec, tm) in tw.items():
-            twin_out[rid]["records"].append(trec)
-            twin_out[rid]["metrics"].append(tm)
-    return {"row": row, "algorithm": algorithm, "records": records, "metrics": metrics, "twins": twin_out,
-            "pid": os.getpid()}
-
-
-def twin_groups(rows: Sequence[Row]) -> list[tuple[Row, list[Row]]]:
-    """Rows grouped by what the simulation depends on (map size, steps, robots): (first, twins)."""
-    groups: dict[tuple[int, int, int, int], list[Row]] = {}
-    for r in rows:
-        groups.setdefault((r.width, r.height, r.steps, r.robots), []).append(r)
-    return [(g[0], g[1:]) for g in groups.values()]
-
-
 # --------------------------------------------------------------------------- summaries
 
 
 def summarise(row: Row, algorithm: str, records: list[dict], metrics: list) -> dict:
-    from swarm.core.metrics import aggregate
-
     records = sorted(records, key=lambda r: r["trial"])
     agg = aggregate(metrics)
     s95 = [r["steps_to_95"] for r in records if r["steps_to_95"] is not None]
@@ -519,8 +195,6 @@ def _extend(summaries: Sequence[dict]) -> int:
 
 def naive_bound_of(row: Row) -> int:
     """Steps any planner needs at least to search every cell of the row's maps (see the oracle)."""
-    from swarm.planners.oracle import naive_bound
-
     return naive_bound(row.width * row.height, row.robots)
 
 
@@ -658,8 +332,6 @@ def plot_fig7(path: Path, table: int, rows: Sequence[Row], summaries: Sequence[d
               trials: int) -> None:
     """Fig. 7-style mean coverage curves: one panel per algorithm, one curve per row (N or map size),
     the paper's final Cov_ave marked with a cross of the same colour where published."""
-    from tools.plots import pyplot
-
     plt = pyplot()
     algs = [a for a in algorithms if any(s["algorithm"] == a for s in summaries)]
     if not algs:
@@ -700,236 +372,18 @@ def plot_fig7(path: Path, table: int, rows: Sequence[Row], summaries: Sequence[d
     plt.close(fig)
 
 
-# --------------------------------------------------------------------------- argument handling
 
-
-def _int_list(text: str, option: str) -> list[int]:
-    try:
-        out = [int(x) for x in text.replace(" ", "").split(",") if x]
-    except ValueError:
-        raise BenchError(f"{option}: expected comma-separated whole numbers, got {text!r}") from None
-    if not out:
-        raise BenchError(f"{option}: empty list")
-    return out
-
-
-def _grid_list(text: str) -> list[tuple[int, int]]:
-    out = []
-    for part in text.replace(" ", "").split(","):
-        if not part:
-            continue
-        bits = part.lower().split("x")
-        try:
-            w, h = int(bits[0]), int(bits[1])
-            if len(bits) != 2 or w <= 0 or h <= 0:
-                raise ValueError
-        except (ValueError, IndexError):
-            raise BenchError(f"--timing-grids: {part!r} is not WxH with positive sizes") from None
-        out.append((w, h))
-    if not out:
-        raise BenchError("--timing-grids: empty list")
-    return out
-
-
-def resolve_algorithms(text: str | None, default: Sequence[str]) -> list[str]:
-    from swarm.planners import ALGORITHMS
-
-    if text is None:
-        return list(default)
-    names = [x for x in text.replace(" ", "").split(",") if x]
-    if not names:
-        raise BenchError("--algorithms: empty list")
-    for n in names:
-        if n not in ALGORITHMS:
-            raise BenchError(f"--algorithms: unknown algorithm {n!r}: choose from {', '.join(ALGORITHMS)}")
-    return list(dict.fromkeys(names))
-
-
-def require_distributed(algorithms: Sequence[str], mode: str) -> None:
-    """The real-swarm modes cannot run planners that read the ground truth (the oracle)."""
-    from swarm.planners import planner_class
-
-    for name in algorithms:
-        if not planner_class(name).distributed:
-            raise BenchError(f"{mode}: algorithm {name!r} reads the ground truth: it runs in `swarm sim` and the "
-                             "tables only")
-
-
-def check_loadable(algorithms: Sequence[str]) -> None:
-    from swarm.planners import planner_class
-
-    for name in algorithms:
-        try:
-            planner_class(name)
-        except ImportError as e:
-            raise AlgorithmUnavailable(f"algorithm {name!r} cannot be imported ({type(e).__name__}: {e}); "
-                                       "choose others with --algorithms") from None
-
-
-def planner_config(args: argparse.Namespace) -> PlannerConfig:
-    from swarm.cli import UsageError, planner_config as cli_planner_config
-
-    try:
-        return cli_planner_config(args)
-    except UsageError as e:
-        raise BenchError(str(e)) from None
-
-
-def add_arguments(parser: argparse.ArgumentParser) -> None:
-    """The options of `swarm bench` (called by swarm/cli.py on its `bench` sub-parser)."""
-    g = parser.add_argument_group("tables (default mode)")
-    g.add_argument("--tables", default="3,4", metavar="LIST", help="which of the paper's tables: 3, 4 or 3,4 (default)")
-    g.add_argument("--rows", default=None, metavar="LIST",
-                   help="only these rows: 3:N for Table III (e.g. 3:4), 4:WxH for Table IV (e.g. 4:40x20); comma-separated")
-    g.add_argument("--trials", type=int, default=DEFAULT_TRIALS,
-                   help=f"trials per row (default {DEFAULT_TRIALS}); trial i: map random:WxH:seed={MAP_SEED_BASE}+i, seed i")
-    g.add_argument("--algorithms", default=None, metavar="LIST",
-                   help="comma-separated algorithms (default: all registered for the tables, proposed for --timing)")
-    g.add_argument("--jobs", type=int, default=None, metavar="N", help="worker processes (default: os.cpu_count())")
-    g.add_argument("--extend", type=int, default=EXTEND, metavar="X",
-                   help=f"runs go on to X times the paper's step limit for the steps-to columns (default {EXTEND}; "
-                        "Cov/Std/Suc are read at the limit)")
-    g.add_argument("--chunk", type=int, default=DEFAULT_CHUNK, metavar="K",
-                   help=f"trials per pool task (default {DEFAULT_CHUNK})")
-    g.add_argument("--out", default=DEFAULT_OUT, metavar="DIR", help=f"output directory (default {DEFAULT_OUT})")
-    g.add_argument("--quiet", action="store_true", help="no progress bar")
-    g.add_argument("--no-plots", action="store_true", help="skip the Fig. 7 PNGs")
-    from swarm.cli import add_algorithm_arguments
-
-    add_algorithm_arguments(parser)
-    t = parser.add_argument_group("timing (--timing)")
-    t.add_argument("--timing", action="store_true", help="measure decision time per robot and per swarm step instead")
-    t.add_argument("--timing-grids", default=DEFAULT_TIMING_GRIDS, metavar="LIST",
-                   help=f"WxH grids (default {DEFAULT_TIMING_GRIDS})")
-    t.add_argument("--timing-robots", default=DEFAULT_TIMING_ROBOTS, metavar="LIST",
-                   help=f"robot counts (default {DEFAULT_TIMING_ROBOTS}; combos covering > half the map are skipped)")
-    t.add_argument("--timing-steps", type=int, default=DEFAULT_TIMING_STEPS, metavar="K",
-                   help=f"steps per timing run (default {DEFAULT_TIMING_STEPS})")
-    i = parser.add_argument_group("information (--sight)")
-    i.add_argument("--sight", default=None, metavar="LIST",
-                   help="instead of the tables: binswarm's steps to 100 %% when it also knows the true obstacles "
-                        "up to R cells beyond what its robots sensed, for each R of LIST (0, 1, 2, ... or 'all': "
-                        "the whole map), against the oracle; on the rows of --tables/--rows, --trials instances "
-                        "each (e.g. --sight 0,1,2,all --rows 4:40x40)")
-    w = parser.add_argument_group("real swarm (--swarm)")
-    w.add_argument("--swarm", action="store_true",
-                   help="per-step latency of the real Zenoh swarm (sense, exchange, decision chain, move) beside "
-                        "the in-process step, and start-up time")
-    w.add_argument("--swarm-robots", default="2,4,8,16,32", metavar="LIST", help="swarm sizes (default 2,4,8,16,32)")
-    w.add_argument("--swarm-steps", type=int, default=30, metavar="K", help="steps per swarm run (default 30)")
-    w.add_argument("--swarm-map", default="random:40x40:seed=1", metavar="MAP", help="map (default random:40x40:seed=1)")
-    w.add_argument("--faults", nargs="?", const="default", default=None, metavar="LIST",
-                   help="instead: run each fault (comma-separated specs; default: one of each kind) in a real swarm "
-                        "on --swarm-map with 4 robots for --fault-steps steps, against a clean run")
-    w.add_argument("--fault-steps", type=int, default=250, metavar="K", help="steps of each fault run (default 250)")
-    w.add_argument("--swarm-record", action="store_true",
-                   help="also run every size with the recorder on and report the recording's cost")
-
-
-def _defaults() -> argparse.Namespace:
-    p = argparse.ArgumentParser()
-    add_arguments(p)
-    return p.parse_args([])
-
-
-def _complete(args: argparse.Namespace) -> argparse.Namespace:
-    """Fill options missing from a hand-made Namespace with their defaults."""
-    full = vars(_defaults())
-    full.update({k: v for k, v in vars(args).items()})
-    return argparse.Namespace(**full)
-
-
-def _jsonable_args(args: argparse.Namespace) -> dict:
-    return {k: v for k, v in vars(args).items() if isinstance(v, (str, int, float, bool, type(None), list))}
-
-
-def command_line(args: argparse.Namespace, timing: bool = False) -> str:
-    """An equivalent `swarm bench` command with every effective option spelled out."""
-    parts = ["swarm", "bench"]
-    if timing:
-        parts += ["--timing", "--algorithms", args.algorithms_resolved, "--timing-grids", args.timing_grids,
-                  "--timing-robots", args.timing_robots, "--timing-steps", str(args.timing_steps)]
-    else:
-        parts += ["--tables", args.tables]
-        if args.rows:
-            parts += ["--rows", args.rows]
-        parts += ["--trials", str(args.trials), "--algorithms", args.algorithms_resolved,
-                  "--jobs", str(args.jobs_resolved), "--chunk", str(args.chunk), "--extend", str(args.extend)]
-    from swarm.cli import algorithm_argv
-
-    parts += algorithm_argv(args)
-    parts += ["--out", str(args.out)]
-    if args.no_plots and not timing:
-        parts.append("--no-plots")
-    return " ".join(parts)
-
-
-# --------------------------------------------------------------------------- the tables
-
-
-def _progress(total: int, quiet: bool):
-    from tqdm import tqdm
-
-    return tqdm(total=total, file=sys.stderr, unit="run", dynamic_ncols=True, leave=False,
-                disable=quiet or not sys.stderr.isatty())
-
-
-def run_tasks(fn: Callable[..., Any], tasks: Sequence[tuple[Any, tuple]], jobs: int) -> Iterator[tuple[Any, Any]]:
-    """(key, ``fn(*args)``) for every (key, args) task, as they finish: in this process with one
-    job (same results, no spawn overhead, easy to profile), else in a spawn-context process pool
-    (``fn`` must pickle: a module-level function); an error cancels the tasks not yet started."""
-    if jobs == 1:
-        for key, fn_args in tasks:
-            yield key, fn(*fn_args)
-        return
-    import multiprocessing
-    from concurrent.futures import ProcessPoolExecutor, as_completed
-
-    with ProcessPoolExecutor(max_workers=min(jobs, len(tasks)), mp_context=multiprocessing.get_context("spawn")) as pool:
-        futures = {pool.submit(fn, *fn_args): key for key, fn_args in tasks}
-        try:
-            for fut in as_completed(futures):
-                yield futures[fut], fut.result()
-        except BaseException:
-            for fut in futures:
-                fut.cancel()
-            raise
-
-
-def resolve_jobs(args: argparse.Namespace) -> int:
-    """``--jobs``, default: every CPU."""
-    jobs = (os.cpu_count() or 1) if args.jobs is None else args.jobs
-    if jobs <= 0:
-        raise BenchError(f"--jobs must be >= 1, got {jobs}")
-    return jobs
-
-
-def resolve_rows(args: argparse.Namespace) -> tuple[list[int], list[Row]]:
-    """(the tables, their rows) that ``--tables`` and ``--rows`` select."""
-    tables = sorted(set(_int_list(args.tables, "--tables")))
-    for t in tables:
-        table_rows(t)  # validates
-    rows_filter = [x for x in args.rows.replace(" ", "").split(",") if x] if args.rows else None
-    return tables, select_rows(tables, rows_filter)
-
-
-def run_tables(args: argparse.Namespace) -> int:
+def run(args: argparse.Namespace) -> int:
+    """Tables III/IV as ``args`` ask: print them, write the CSV, Markdown, JSON and figures."""
     started = time.perf_counter()
-    from swarm.planners import ALGORITHMS
-
-    if args.trials <= 0:
-        raise BenchError(f"--trials must be >= 1, got {args.trials}")
+    check_trials(args)
     if args.chunk <= 0:
         raise BenchError(f"--chunk must be >= 1, got {args.chunk}")
-    if args.extend < 1:
-        raise BenchError(f"--extend must be >= 1, got {args.extend}")
     jobs = resolve_jobs(args)
     tables, rows = resolve_rows(args)
     algorithms = resolve_algorithms(args.algorithms, ALGORITHMS)
     config = planner_config(args)
     check_loadable(algorithms)
-    args.algorithms_resolved = ",".join(algorithms)
-    args.jobs_resolved = jobs
 
     tasks = []
     for row, twins in twin_groups(rows):
@@ -948,7 +402,7 @@ def run_tables(args: argparse.Namespace) -> int:
             slot["records"].extend(part["records"])
             slot["metrics"].extend(part["metrics"])
 
-    bar = _progress(total_runs, args.quiet)
+    bar = progress(total_runs, args.quiet)
     try:
         work = [(len(trials) * (1 + len(twins)), (row, alg, trials, config, args.extend, twins))
                 for row, alg, trials, twins in tasks]
@@ -963,7 +417,7 @@ def run_tables(args: argparse.Namespace) -> int:
     warnings = [w for s in summaries for r in s["per_trial"] for w in r["warnings"]]
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
-    command = command_line(args)
+    command = typed_command()
     written = []
     for t in tables:
         trows = [r for r in rows if r.table == t]
@@ -993,7 +447,7 @@ def run_tables(args: argparse.Namespace) -> int:
         "format": FORMAT,
         "command": command,
         "argv": list(sys.argv),
-        "args": _jsonable_args(args),
+        "args": jsonable_args(args),
         "created": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
         "platform": {"python": platform.python_version(), "machine": platform.machine(), "cpus": os.cpu_count(),
                      "system": platform.system()},
@@ -1025,291 +479,3 @@ def run_tables(args: argparse.Namespace) -> int:
           f"with {jobs} job{'s' if jobs != 1 else ''}")
     return 0
 
-
-# --------------------------------------------------------------------------- timing
-
-
-def timed_run(scenario, algorithm: str, config: PlannerConfig | None = None, planner: TimedPlanner | None = None,
-              stop_covered_after: int | None = None) -> dict:
-    """Run ``scenario`` as :func:`swarm.sim.simulate` does, timing each part (seconds).
-
-    Returns per-decision times, per-step times (decision chain + sharing + BIN update; world
-    sensing and arbitration excluded), the BIN update share of each step, the time the planner
-    spent on the ground truth before the run (``setup_s``, planners that ask for it only), and the
-    coverage curve and paths (identical to simulate's).
-
-    ``stop_covered_after``: stop early once every cell of the map is searched and at least that
-    many steps are done. Nothing after that point can change a metric -- coverage stays at 1 --
-    so the returned curve and paths are simulate's cut at that step.
-    """
-    from swarm.core.belief import Belief
-    from swarm.core.geometry import heading_of
-    from swarm.planners import make_planner
-    from swarm.sim import RobotState, bind_ground_truth, decide_step, share
-    from world.model import World
-
-    config = config or PlannerConfig()
-    planner = planner or TimedPlanner(make_planner(algorithm, config))
-    t_setup = time.perf_counter()
-    bind_ground_truth(planner, scenario)
-    setup_s = time.perf_counter() - t_setup if getattr(planner, "bind_ground_truth", None) is not None else 0.0
-    grid = scenario.grid
-    world = World(grid.obstacles, scenario.targets, scenario.starts)
-    n = len(scenario.starts)
-    shared = Belief.empty(grid.obstacles.shape, config.bin)
-    robots = [RobotState(i, shared) for i in range(n)]
-    share(robots, world.sense_all(0))
-    coverage = [world.coverage()]
-    paths = [[(int(r), int(c))] for r, c in scenario.starts]
-    step_s, chain_s, share_s = [], [], []
-    clock = time.perf_counter
-    for step in range(scenario.steps):
-        if stop_covered_after is not None and step >= stop_covered_after and coverage[-1] >= 1.0:
-            break
-        positions = world.positions.copy()
-        t0 = clock()
-        token, proposed = decide_step(planner, robots, positions, step, scenario.seed, budget=scenario.steps)
-        t1 = clock()
-        arb = world.arbitrate(proposed)
-        for i in range(n):
-            d = heading_of(arb.positions[i] - positions[i])
-            if d is not None:
-                robots[i].heading = d
-            paths[i].append((int(arb.positions[i][0]), int(arb.positions[i][1])))
-        obs = world.sense_all(step + 1)
-        t2 = clock()
-        share(robots, obs)
-        t3 = clock()
-        coverage.append(world.coverage())
-        chain_s.append(t1 - t0)
-        share_s.append(t3 - t2)
-        step_s.append((t1 - t0) + (t3 - t2))
-    return {"decision_s": planner.times, "step_s": step_s, "chain_s": chain_s, "share_s": share_s,
-            "coverage": coverage, "paths": paths, "setup_s": setup_s}
-
-
-def _ms_stats(seconds: Sequence[float]) -> dict:
-    a = 1e3 * np.asarray(seconds, dtype=float)
-    if a.size == 0:
-        return {"median": None, "p95": None, "mean": None, "n": 0}
-    return {"median": float(np.median(a)), "p95": float(np.percentile(a, 95)), "mean": float(a.mean()), "n": int(a.size)}
-
-
-def timing_combos(grids: Sequence[tuple[int, int]], robot_counts: Sequence[int]) -> tuple[list, list]:
-    """(kept, skipped) (W, H, N) combos; skipped when N 3x3 windows exceed half the map's cells."""
-    kept, skipped = [], []
-    for w, h in grids:
-        for n in robot_counts:
-            (kept if 9 * n <= w * h / 2 else skipped).append((w, h, n))
-    return kept, skipped
-
-
-TIMING_CSV_COLUMNS = ("algorithm", "grid", "width", "height", "robots", "steps", "decisions", "robot_median_ms",
-                      "robot_p95_ms", "robot_mean_ms", "step_median_ms", "step_p95_ms", "step_mean_ms",
-                      "bin_update_median_ms", "paper_robot_ms", "paper_over_ours")
-
-
-def run_timing(args: argparse.Namespace) -> int:
-    started = time.perf_counter()
-    from world.scenario import build_scenario
-
-    algorithms = resolve_algorithms(args.algorithms, ("proposed",))
-    if args.timing_steps <= 0:
-        raise BenchError(f"--timing-steps must be >= 1, got {args.timing_steps}")
-    grids = _grid_list(args.timing_grids)
-    robot_counts = _int_list(args.timing_robots, "--timing-robots")
-    if min(robot_counts) <= 0:
-        raise BenchError(f"--timing-robots must all be >= 1, got {args.timing_robots}")
-    config = planner_config(args)
-    check_loadable(algorithms)
-    args.algorithms_resolved = ",".join(algorithms)
-    combos, skipped = timing_combos(grids, robot_counts)
-    if not combos:
-        raise BenchError("--timing-grids/--timing-robots leave no combination (robots' windows cover > half the map)")
-
-    # warm-up (imports, cached sequence tables, first-call allocations), untimed
-    warm = build_scenario("random:20x20:seed=1000", robots=2, steps=3, seed=0, grid=_grid("random:20x20:seed=1000"))
-    for alg in algorithms:
-        timed_run(warm, alg, config)
-
-    rows = []
-    bar = _progress(len(combos) * len(algorithms), args.quiet)
-    try:
-        for alg in algorithms:
-            for w, h, n in combos:
-                spec = f"random:{w}x{h}:seed={MAP_SEED_BASE}"
-                scen = build_scenario(spec, robots=n, steps=args.timing_steps, seed=0, grid=_grid(spec))
-                t = timed_run(scen, alg, config)
-                robot, step, upd = _ms_stats(t["decision_s"]), _ms_stats(t["step_s"]), _ms_stats(t["share_s"])
-                rows.append({"algorithm": alg, "grid": f"{w}x{h}", "width": w, "height": h, "robots": n,
-                             "steps": args.timing_steps, "map": spec, "seed": 0, "decisions": robot["n"],
-                             "robot_median_ms": robot["median"], "robot_p95_ms": robot["p95"],
-                             "robot_mean_ms": robot["mean"], "step_median_ms": step["median"],
-                             "step_p95_ms": step["p95"], "step_mean_ms": step["mean"],
-                             "bin_update_median_ms": upd["median"], "paper_robot_ms": PAPER_DECISION_MS,
-                             "paper_over_ours": PAPER_DECISION_MS / robot["median"] if robot["median"] else None})
-                bar.update(1)
-    finally:
-        bar.close()
-
-    header = ("algorithm", "grid", "robots", "robot med ms", "robot p95 ms", "step med ms", "step p95 ms",
-              "BIN upd med ms", "paper/ours")
-    cells = [header] + [(r["algorithm"], r["grid"], str(r["robots"]), f"{r['robot_median_ms']:.3f}",
-                         f"{r['robot_p95_ms']:.3f}", f"{r['step_median_ms']:.3f}", f"{r['step_p95_ms']:.3f}",
-                         f"{r['bin_update_median_ms']:.3f}",
-                         f"{r['paper_over_ours']:.1f}x" if r["paper_over_ours"] else DASH) for r in rows]
-    widths = [max(len(c[i]) for c in cells) for i in range(len(header))]
-    print(f"Decision timing: {args.timing_steps} steps per run, one run per combination (map "
-          f"random:WxH:seed={MAP_SEED_BASE}, seed 0), time.perf_counter in this process, L = {config.dmpc.horizon}")
-    print("  robot = one planner decision (proposed: incl. the VBIN update handed on); step = the whole decision "
-          "chain + sharing + BIN update (world sensing/arbitration excluded)")
-    for i, c in enumerate(cells):
-        print("  ".join(x.ljust(widths[j]) if j < 2 else x.rjust(widths[j]) for j, x in enumerate(c)))
-        if i == 0:
-            print("  ".join("-" * wd for wd in widths))
-    if skipped:
-        print("skipped (robots' windows would cover more than half the map): "
-              + ", ".join(f"{w}x{h}/{n}" for w, h, n in skipped))
-    print(f"paper: {PAPER_DECISION_MS} ms per robot decision (MATLAB, 2.9 GHz); paper/ours = that over our median")
-    ref = next((r for r in rows if r["algorithm"] == "proposed" and r["grid"] == "40x40" and r["robots"] == 4), None)
-    if ref is not None and config.dmpc.horizon == 3:
-        ok_r = "ok" if ref["robot_median_ms"] <= TIMING_TARGET_ROBOT_MS else "ABOVE TARGET"
-        ok_s = "ok" if ref["step_median_ms"] <= TIMING_TARGET_STEP_MS else "ABOVE TARGET"
-        print(f"target proposed L=3 40x40: per robot decision {ref['robot_median_ms']:.3f} ms "
-              f"(<= {TIMING_TARGET_ROBOT_MS} ms: {ok_r}); 4-robot swarm step {ref['step_median_ms']:.3f} ms "
-              f"(<= {TIMING_TARGET_STEP_MS} ms: {ok_s}); {PAPER_DECISION_MS / ref['robot_median_ms']:.0f}x "
-              "faster per decision than the paper's")
-
-    out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
-    with open(out / "timing.csv", "w", newline="") as f:
-        wr = csv.writer(f)
-        wr.writerow(TIMING_CSV_COLUMNS)
-        for r in rows:
-            wr.writerow(["" if r[k] is None else (f"{r[k]:.5f}" if isinstance(r[k], float) else r[k])
-                         for k in TIMING_CSV_COLUMNS])
-    wall = time.perf_counter() - started
-    doc = {"format": TIMING_FORMAT, "command": command_line(args, timing=True), "argv": list(sys.argv),
-           "args": _jsonable_args(args), "created": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
-           "platform": {"python": platform.python_version(), "machine": platform.machine(),
-                        "processor": platform.processor(), "cpus": os.cpu_count()},
-           "config": dataclasses.asdict(config), "paper_robot_ms": PAPER_DECISION_MS,
-           "targets": {"robot_ms": TIMING_TARGET_ROBOT_MS, "step_ms": TIMING_TARGET_STEP_MS,
-                       "setting": "proposed, L=3, 40x40, 4 robots"},
-           "skipped": [{"grid": f"{w}x{h}", "robots": n} for w, h, n in skipped], "wall_s": wall, "results": rows}
-    (out / "timing.json").write_text(json.dumps(doc, indent=1) + "\n")
-    print(f"wrote {out / 'timing.csv'}, {out / 'timing.json'}")
-    print(f"timing: {len(rows)} runs in {wall:.1f} s wall")
-    return 0
-
-
-# --------------------------------------------------------------------------- the real swarm
-
-
-def run_swarm(args: argparse.Namespace) -> int:
-    from swarm.cli import algorithm_argv
-    from tools.bench.swarm import HEADER, run_swarm_bench
-
-    sizes = _int_list(args.swarm_robots, "--swarm-robots")
-    if any(n < 1 for n in sizes) or args.swarm_steps < 1:
-        raise BenchError("--swarm-robots must be >= 1 and --swarm-steps >= 1")
-    algorithms = resolve_algorithms(args.algorithms, ["proposed"])
-    require_distributed(algorithms, "--swarm")
-    config = planner_config(args)
-    t0 = time.perf_counter()
-    for algorithm in algorithms:
-        print(f"Real swarm, {algorithm}, {args.swarm_map}, {args.swarm_steps} steps; ms median/p95 per step "
-              "(slowest robot per phase); in-process = `swarm sim` step on the same scenario")
-        print(HEADER)
-        run_swarm_bench(tuple(sizes), args.swarm_steps, algorithm, Path(args.out) / algorithm,
-                        map_spec=args.swarm_map, params=algorithm_argv(args), config=config,
-                        record=args.swarm_record)
-    print(f"wrote {Path(args.out)}/<algorithm>/swarm.csv, swarm.json; {time.perf_counter() - t0:.1f} s")
-    return 0
-
-
-def run_faults(args: argparse.Namespace) -> int:
-    from swarm.cli import algorithm_argv
-    from swarm.net.faults import FaultSpecError, parse_fault
-    from swarm.planners import planner_class
-    from tools.bench.faults import DEFAULT_FAULTS, HEADER, run_fault_bench
-
-    specs = DEFAULT_FAULTS if args.faults == "default" else tuple(x for x in args.faults.split(",") if x)
-    try:
-        for spec in specs:
-            parse_fault(spec, 4)
-    except FaultSpecError as e:
-        raise BenchError(str(e)) from None
-    if args.fault_steps < 1:
-        raise BenchError("--fault-steps must be >= 1")
-    algorithm = resolve_algorithms(args.algorithms, ["proposed"])[0]
-    require_distributed([algorithm], "--faults")
-    config = planner_config(args)
-    deadline = planner_class(algorithm).step_deadline_s  # the swarm's default for this planner
-    print(f"Faults in a real swarm: {algorithm}, 4 robots, {args.swarm_map}, {args.fault_steps} steps, "
-          f"deadline {deadline:g} s; "
-          "each run against the clean one")
-    print(HEADER)
-    run_fault_bench(specs, args.swarm_map, 4, args.fault_steps, algorithm, Path(args.out) / "faults",
-                    algorithm_argv(args), config)
-    print(f"wrote {Path(args.out) / 'faults'}/faults.csv, faults.json and the recordings")
-    return 0
-
-
-def run_sight(args: argparse.Namespace) -> int:
-    from tools.bench.sight import ALL, ORACLE, SIGHT_ALGORITHM, parse_sight, run_sight_bench
-
-    try:
-        sights = parse_sight(args.sight)
-    except ValueError as e:
-        raise BenchError(str(e)) from None
-    if args.trials <= 0 or args.extend < 1:
-        raise BenchError(f"--trials must be >= 1 and --extend >= 1, got {args.trials} and {args.extend}")
-    jobs = resolve_jobs(args)
-    rows = [row for row, _ in twin_groups(resolve_rows(args)[1])]  # twins share their instances
-    check_loadable([SIGHT_ALGORITHM, ORACLE])
-    config = planner_config(args)
-    from swarm.cli import algorithm_argv
-
-    command = " ".join(["swarm", "bench", "--sight", ",".join("all" if s is ALL else str(s) for s in sights),
-                        "--tables", args.tables, *(["--rows", args.rows] if args.rows else []),
-                        "--trials", str(args.trials), "--extend", str(args.extend), "--jobs", str(jobs),
-                        *algorithm_argv(args), "--out", str(args.out), *(["--no-plots"] if args.no_plots else [])])
-    run_sight_bench(rows, sights, args.trials, config, args.extend, jobs, Path(args.out) / "sight", args.quiet, command,
-                    plots=not args.no_plots)
-    return 0
-
-
-# --------------------------------------------------------------------------- entry points
-
-
-def run(args: argparse.Namespace) -> int:
-    """`swarm bench`: returns 0, 2 on bad input (one line on stderr), 1 if an algorithm is unavailable."""
-    args = _complete(args)
-    try:
-        if getattr(args, "faults", None):
-            return run_faults(args)
-        if getattr(args, "swarm", False):
-            return run_swarm(args)
-        if getattr(args, "sight", None):
-            return run_sight(args)
-        return run_timing(args) if args.timing else run_tables(args)
-    except BenchError as e:
-        print(f"swarm bench: error: {e}", file=sys.stderr)
-        return EXIT_USAGE
-    except AlgorithmUnavailable as e:
-        print(f"swarm bench: error: {e}", file=sys.stderr)
-        return EXIT_FAILURE
-
-
-def main(argv: Sequence[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m tools.bench.tables", description=__doc__.split("\n")[0])
-    add_arguments(parser)
-    return run(parser.parse_args(argv))
-
-
-if __name__ == "__main__":
-    # Re-enter through the package so pool tasks pickle as tools.bench.*, not __main__.*.
-    from tools.bench.tables import main as _main
-
-    sys.exit(_main())

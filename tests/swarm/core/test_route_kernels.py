@@ -302,14 +302,20 @@ def test_the_tour_split_and_nearest_neighbour_equal_their_reference(problem):
     assert RouteSearch(M, robots, 0).nearest_neighbour() == expected
 
 
-def test_flood_is_the_8_connected_component_of_the_starts():
-    from swarm.core.routing import Geometry
+@settings(max_examples=40, deadline=None)
+@given(st.integers(0, 10 ** 6), st.integers(2, 12), st.integers(2, 12))
+def test_fields_equal_the_wavefront_distances(seed, h, w):
+    """The compiled per-viewpoint fields and swarm.core.grid's breadth-first search agree."""
+    from swarm.core.grid import PaddedGrid, Search, wavefront
 
-    obstacles = np.zeros((5, 7), bool)
-    obstacles[:, 3] = True  # a wall splits the map
-    obstacles[2, 3] = False  # ... with a one-cell door
-    geo = Geometry(obstacles, np.array([[0, 0]]))
-    assert geo.passable.sum() == (~obstacles).sum()
-    obstacles[2, 3] = True
-    geo = Geometry(obstacles, np.array([[0, 0]]))
-    assert geo.passable.sum() == 15 and not geo.passable[geo.flat((0, 4))]
+    rng = np.random.default_rng(seed)
+    grid = PaddedGrid(rng.random((h, w)) >= 0.3)
+    sources = rng.choice(np.flatnonzero(grid.passable), size=min(3, int(grid.passable.sum())), replace=False)
+    if sources.size == 0:
+        return
+    fields = route_kernels.bfs_fields(grid.passable, grid.stride, sources.astype(np.int64), 30000)
+    for k, s in enumerate(sources):
+        search = Search.empty(grid.size, first_moves=False)
+        for _ in wavefront(grid, int(s), search):
+            pass
+        np.testing.assert_array_equal(fields[k], np.where(search.dist >= 0, search.dist, 30000))

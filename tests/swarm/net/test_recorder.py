@@ -9,8 +9,11 @@ from collections import Counter
 from mcap.reader import make_reader
 
 from swarm.net import protocol as P
+from swarm.net.recorder import RecorderProcess, Sample
+from swarm.net.recording_format import (CHANNEL_KEY, CHANNEL_KIND, KIND_LIVELINESS, KIND_SAMPLE, MESSAGE_ENCODING,
+                                        SCHEMALESS, liveliness_alive, liveliness_data, segment_path)
 from tests.conftest import processes_with
-from tools.recording import MESSAGE_ENCODING, read_recording
+from tools.recording import read_recording, segment_paths
 from world.maps import load_map
 
 
@@ -21,8 +24,8 @@ def test_recording_layout(recorded_run):
         summary = reader.get_summary()
         assert summary is not None and summary.statistics.message_count > 0
         for ch in summary.channels.values():
-            assert ch.message_encoding == MESSAGE_ENCODING and ch.schema_id == 0
-            assert ch.metadata["zenoh.key"] == ch.topic and ch.metadata["binswarm.kind"] in ("sample", "liveliness")
+            assert ch.message_encoding == MESSAGE_ENCODING and ch.schema_id == SCHEMALESS
+            assert ch.metadata[CHANNEL_KEY] == ch.topic and ch.metadata[CHANNEL_KIND] in (KIND_SAMPLE, KIND_LIVELINESS)
         seqs: dict[int, list[int]] = {}
         for _, ch, m in reader.iter_messages(log_time_order=False):
             seqs.setdefault(ch.id, []).append(m.sequence)
@@ -74,9 +77,6 @@ def test_killed_recorder_leaves_a_readable_file(swarm_runner):
 
 def test_only_the_runs_own_result_ends_the_recording():
     """A rogue's garbage or an unsigned spoof on the done key must not stop the recorder early."""
-    from swarm.net.recorder import RecorderProcess, Sample
-    from tools.recording import KIND_SAMPLE
-
     run, secret = "rec-run", bytes(range(16))
     rec = RecorderProcess(None, run, None, secret)
     key = P.key_done(run)
@@ -87,3 +87,14 @@ def test_only_the_runs_own_result_ends_the_recording():
     assert not rec.is_done(sample(b"\xc1garbage"))
     assert not rec.is_done(sample(P.Encoder(run, "world", secret).encode(P.StepMsg(0, [(0, 0)], [True], 0.0))))
     assert RecorderProcess(None, run, None).is_done(sample(P.Encoder(run, "world").encode(done)))  # no secret
+
+
+def test_layout_helpers(tmp_path):
+    assert liveliness_alive(liveliness_data(True)) is True and liveliness_alive(liveliness_data(False)) is False
+    assert liveliness_alive(b"\xc1junk") is None and liveliness_alive(b"\x01") is None
+    first = tmp_path / "run.mcap"
+    assert segment_path(first, 0) == first and segment_path(first, 2) == tmp_path / "run.2.mcap"
+    for k in (0, 1, 2):
+        segment_path(first, k).write_bytes(b"")
+    segment_path(first, 4).write_bytes(b"")  # after a hole: not part of the run
+    assert segment_paths(first) == [first, tmp_path / "run.1.mcap", tmp_path / "run.2.mcap"]

@@ -96,6 +96,6 @@ def test_the_default_deadline_is_the_planners():
     from swarm.net.supervisor import Supervisor
 
     scenario = build_scenario("random:12x12:seed=1", robots=2, steps=5, seed=0)
-    assert Supervisor(scenario, "proposed", []).deadline_s == 1.0
-    assert Supervisor(scenario, "binswarm", []).deadline_s == planner_class("binswarm").step_deadline_s > 1.0
-    assert Supervisor(scenario, "binswarm", [], deadline_s=3.0).deadline_s == 3.0
+    assert Supervisor(scenario, "proposed").deadline_s == 1.0
+    assert Supervisor(scenario, "binswarm").deadline_s == planner_class("binswarm").step_deadline_s > 1.0
+    assert Supervisor(scenario, "binswarm", deadline_s=3.0).deadline_s == 3.0

@@ -2,7 +2,7 @@
 what would be published)."""
 
 from swarm.net import protocol as P
-from swarm.planners.base import PlannerConfig
+from swarm.planners.config import PlannerConfig
 from world.scenario import build_scenario
 from swarm.net.world import WorldProcess
 

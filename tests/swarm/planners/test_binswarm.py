@@ -16,7 +16,8 @@ from swarm.core.metrics import steps_to
 from swarm.planners import DecisionContext, PlannerConfig, make_planner, take_turn
 from swarm.planners.binswarm import (MEMORY_KEY, PLAN_KEY, BinswarmParams, LazySearch, RoutePlan,
                                      repair_viewpoints)
-from swarm.planners.frontier import Search, padded_grid, wavefront
+from swarm.core.frontier_search import BeliefGrid
+from swarm.core.grid import Search, wavefront
 from swarm.core.routing import Geometry
 from world.scenario import build_scenario
 from swarm.sim import RobotState, decide_step, simulate
@@ -182,8 +183,8 @@ def test_lazy_search_agrees_with_the_full_search(seed, h, w):
     searched = rng.random((h, w)) < 0.5
     obstacle = (rng.random((h, w)) < 0.25) & searched
     obstacle[0, 0] = False
-    grid = padded_grid(searched, obstacle, True)
-    full = Search.empty(grid.passable.size)
+    grid = BeliefGrid(searched, obstacle, True)
+    full = Search.empty(grid.size)
     for _ in wavefront(grid, grid.flat((0, 0)), full):
         pass
     lazy = LazySearch(grid, grid.flat((0, 0)))
@@ -217,7 +218,7 @@ def test_prepare_compiles_the_kernels_in_a_fresh_process():
     import subprocess
     import sys
 
-    kernels = ("('bfs_fields', 'flood', 'greedy_cover', 'prune', 'nearest_neighbour', 'smallest_cut', 'search', "
+    kernels = ("('bfs_fields', 'greedy_cover', 'prune', 'nearest_neighbour', 'smallest_cut', 'search', "
                "'rehearse', 'move', 'trim', 'assign')")
     compiled = ("from swarm.planners import planner_class; from swarm.core import route_kernels as K; "
                 "planner_class('binswarm').prepare(); planner_class('proposed').prepare(); "
@@ -229,3 +230,16 @@ def test_prepare_compiles_the_kernels_in_a_fresh_process():
         out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
         assert out.returncode == 0, out.stderr
         assert out.stdout.strip() == "True"
+
+
+def test_above_max_cells_it_decides_as_the_frontier_planner():
+    """The fallback on maps too large for routing is the coordinated-frontier decision with the
+    config's ``frontier`` knobs: the same headings, paths and token goals as the frontier planner."""
+    scenario = build_scenario("random:20x20:seed=3", robots=3, seed=4, steps=40)
+    options = {"binswarm": {"max_cells": 100}, "frontier": {"beta": 0.3, "discount_radius": 3.0}}
+    mine = simulate(scenario, "binswarm", PlannerConfig(options=options))
+    theirs = simulate(scenario, "frontier", PlannerConfig(options=options))
+    assert mine.result.paths == theirs.result.paths
+    assert [r.planned for r in mine.records] == [r.planned for r in theirs.records]
+    with pytest.raises(ValueError, match="frontier"):
+        make_planner("binswarm", PlannerConfig(options={"frontier": {"gamma": 1}}))

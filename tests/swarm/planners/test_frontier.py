@@ -1,5 +1,6 @@
 """Behaviour of the `frontier` baseline on small crafted beliefs (the generic planner contract --
-legality, determinism, no collisions -- is checked by the shared contract suite)."""
+legality, determinism, no collisions -- is checked by the shared contract suite; the goal choice
+itself by tests/swarm/core/test_frontier_search.py)."""
 
 from __future__ import annotations
 
@@ -11,20 +12,11 @@ from swarm.core.belief import Belief
 from swarm.core.cooperation import Token, legal_moves
 from swarm.core.geometry import DIRECTIONS
 from swarm.planners import DecisionContext, PlannerConfig, make_planner, take_turn
-from swarm.planners.frontier import (
-    GOALS_KEY,
-    FrontierParams,
-    FrontierPlanner,
-    Search,
-    best_goal,
-    discount,
-    padded_grid,
-)
+from swarm.planners.frontier import GOALS_KEY, FrontierPlanner
 from world.scenario import build_scenario
+from tests.swarm.core.test_frontier_search import goal_of
 from tests.swarm.planners.beliefs import belief
 from swarm.sim import simulate
-
-
 
 
 def reference_distance(b: Belief, start: tuple[int, int], goal: tuple[int, int]) -> int:
@@ -50,15 +42,6 @@ def turn(planner, b: Belief, positions: list[tuple[int, int]], robot: int, token
     return take_turn(planner, ctx, token), ctx
 
 
-def goal_of(b: Belief, cell: tuple[int, int], goals=(), **options) -> tuple[int, int]:
-    params = FrontierParams(**options)
-    grid = padded_grid(b.searched, b.obstacle, params.unknown_traversable)
-    goal = best_goal(grid, grid.flat(cell), list(goals), params, Search.empty(grid.passable.size),
-                     lambda: np.random.default_rng(0))
-    assert goal is not None
-    return grid.cell(goal.index)
-
-
 def test_goes_for_the_nearest_frontier() -> None:
     # unsearched strips at the far left (cols 0-1) and the right edge (cols 12-14); robot at col 8
     b = belief((9, 15), [(slice(None), slice(0, 2)), (slice(None), slice(12, 15))])
@@ -68,14 +51,6 @@ def test_goes_for_the_nearest_frontier() -> None:
     assert DIRECTIONS[d.heading][1] == 1  # eastwards
     gr, gc = token.extra[GOALS_KEY][0]
     assert gc == 11  # the searched cell next to the strip, where the window reaches it
-
-
-def test_prefers_bigger_gain_at_equal_distance() -> None:
-    # two goals 4 moves away: one would sense 3 cells, the other a single cell
-    b = belief((11, 11), [(slice(0, 1), slice(4, 7)), (slice(10, 11), slice(5, 6))])
-    assert goal_of(b, (5, 5)) == (1, 5)
-    b2 = belief((11, 11), [(slice(0, 1), slice(5, 6)), (slice(10, 11), slice(4, 7))])
-    assert goal_of(b2, (5, 5)) == (9, 5)
 
 
 def test_discount_sends_the_second_robot_elsewhere() -> None:
@@ -92,13 +67,6 @@ def test_discount_sends_the_second_robot_elsewhere() -> None:
     assert DIRECTIONS[d1.heading][1] == 1
     # without the first robot's goal the second would have gone west too
     assert goal_of(b, positions[1]) == (4, 1)
-
-
-def test_discount_is_linear_and_vanishes_at_the_radius() -> None:
-    cells = np.array([[0, 0], [0, 2], [0, 4], [0, 9]])
-    np.testing.assert_allclose(discount(cells, [[0, 0]], 4.0), [1.0, 0.5, 0.0, 0.0])
-    np.testing.assert_allclose(discount(cells, [[0, 0], [0, 4]], 4.0), [1.0, 1.0, 1.0, 0.0])
-    assert discount(cells, [], 4.0).tolist() == [0.0] * 4
 
 
 def test_plans_around_a_wall() -> None:
@@ -153,15 +121,6 @@ def test_token_and_memory_stay_serialisable() -> None:
     for m in memories:
         msgpack.packb(m)
     assert all(isinstance(v, int) for g in token.extra[GOALS_KEY] for v in g)
-
-
-def test_optimistic_planning_aims_into_unsearched_space() -> None:
-    # over known free cells the goal is the last searched column; through unknown space it is a
-    # cell inside the unsearched block whose whole window is unsearched
-    b = belief((5, 12), [(slice(0, 5), slice(6, 12))])
-    assert goal_of(b, (2, 1), unknown_traversable=False)[1] == 5
-    r, c = goal_of(b, (2, 1), unknown_traversable=True)
-    assert c >= 7 and not b.searched[r, c]
 
 
 def test_rejects_unknown_options() -> None:

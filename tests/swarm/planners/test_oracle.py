@@ -156,3 +156,21 @@ def test_sim_runs_it_and_launch_refuses_it(tmp_path, capsys):
     assert main(["launch", "--algorithm", "oracle", "--no-files"]) == 2
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "oracle" in err and "Traceback" not in err
+
+
+def test_the_ground_truth_comes_through_the_declared_hook():
+    """The simulator hands the true map over through Planner.bind_ground_truth: the oracle plans
+    on it, and it is a no-op for every planner that does not read the ground truth."""
+    from swarm.planners import ALGORITHMS
+    from swarm.sim import bind_ground_truth
+
+    readers = {name for name in ALGORITHMS if planner_class(name).reads_ground_truth}
+    assert readers == {"oracle"} and all(not planner_class(name).distributed for name in readers)
+    sc = scenario("random:12x12:seed=3", 2, 1, 60)
+    planner = make_planner("oracle")
+    bind_ground_truth(planner, sc)
+    expected, _, _ = build_plan(sc.grid.obstacles, sc.starts, sc.seed, sc.steps, OracleParams())
+    assert planner.plan.routes == expected.routes and planner.info["budget"] == 60
+    frontier = make_planner("frontier")
+    bind_ground_truth(frontier, sc)  # the declared default: nothing happens
+    assert not hasattr(frontier, "plan")

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import csv
 import json
+import sys
 
 import numpy as np
 import pytest
@@ -12,8 +13,9 @@ from hypothesis import strategies as st
 
 from swarm.core.belief import Belief
 from swarm.cli import main
-from tools.bench.tables import run_trial, select_rows
+from tools.bench.rows import select_rows
 from tools.bench.sight import ALL, parse_sight, run_sight_batch, sight_label, sighted
+from tools.bench.trials import run_trial
 
 ROW = select_rows([4], ["4:20x20"])[0]
 
@@ -67,9 +69,15 @@ def test_sight_0_is_the_bench_binswarm_and_seeing_the_map_changes_the_runs():
     assert run_sight_batch(ROW, ALL, trials, config, 3)["steps"] != bench
 
 
-def test_cli_prints_and_writes_the_table(tmp_path, capsys):
-    assert main(["bench", "--sight", "0,all", "--rows", "4:20x20", "--trials", "2", "--jobs", "1",
-                 "--out", str(tmp_path)]) == 0
+def _typed(argv: list[str], monkeypatch) -> int:
+    """`swarm ARGV`, with sys.argv as typed (the report names the command from it)."""
+    monkeypatch.setattr(sys, "argv", ["swarm", *argv])
+    return main(argv)
+
+
+def test_cli_prints_and_writes_the_table(tmp_path, capsys, monkeypatch):
+    assert _typed(["bench", "--sight", "0,all", "--rows", "4:20x20", "--trials", "2", "--jobs", "1",
+                   "--out", str(tmp_path)], monkeypatch) == 0
     text = capsys.readouterr().out
     assert "x oracle" in text and "whole map" in text and "(the oracle)" in text
     assert (tmp_path / "sight" / "sight.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
@@ -83,9 +91,9 @@ def test_cli_prints_and_writes_the_table(tmp_path, capsys):
         assert r["vs_oracle"] == r["median"] / oracle["median"]
 
 
-def test_no_plots_writes_no_figure(tmp_path, capsys):
-    assert main(["bench", "--sight", "0", "--rows", "4:20x20", "--trials", "1", "--jobs", "1", "--no-plots",
-                 "--out", str(tmp_path)]) == 0
+def test_no_plots_writes_no_figure(tmp_path, capsys, monkeypatch):
+    assert _typed(["bench", "--sight", "0", "--rows", "4:20x20", "--trials", "1", "--jobs", "1", "--no-plots",
+                   "--out", str(tmp_path)], monkeypatch) == 0
     assert (tmp_path / "sight" / "sight.csv").exists() and not (tmp_path / "sight" / "sight.png").exists()
     assert "--no-plots" in json.loads((tmp_path / "sight" / "sight.json").read_text())["command"]
 

@@ -1,0 +1,30 @@
+"""The handlers of the commands that start the processes of a swarm run.
+
+`swarm world`, `robot`, `record` and `rogue` have a module each here, with a ``run(args)``, so
+that a process imports only what it runs: a robot neither the recorder's mcap nor the tools.
+This module holds the checks of the options they share. A bad option is an OptionError: one
+line on stderr and exit code 2.
+"""
+
+from __future__ import annotations
+
+from swarm.net.protocol import RUN_ID
+from swarm.net.transport import parse_endpoint
+from swarm.planners.config import OptionError
+
+
+def endpoints(values: list[str] | None, what: str) -> list[str]:
+    """The router endpoints given to ``what`` (e.g. --connect), each checked to be tcp/HOST:PORT."""
+    for v in values or []:
+        try:
+            parse_endpoint(v)
+        except ValueError as e:
+            raise OptionError(f"{what}: {e}") from None
+    return list(values or [])
+
+
+def check_run_id(run: str) -> str:
+    """``run`` if it can be part of the run's key expressions."""
+    if not RUN_ID.match(run):
+        raise OptionError(f"--run {run!r}: use 1-64 letters, digits, '-' or '_'")
+    return run

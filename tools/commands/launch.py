@@ -1,0 +1,69 @@
+"""`swarm launch`: check every option, then let the supervisor run the real swarm.
+
+Everything the user can get wrong (scenario, knobs, faults, endpoints) is checked here, before a
+process starts; the result is then written and plotted like `swarm sim`'s.
+"""
+
+from __future__ import annotations
+
+import argparse
+import logging
+import sys
+
+from swarm.net.commands import check_run_id, endpoints
+from swarm.net.faults import FaultSpecError, parse_fault
+from swarm.net.supervisor import LaunchError, Supervisor, Terminated, install_signal_handlers, new_run_id, write_result
+from swarm.planners import planner_class
+from swarm.planners.config import OptionError
+from swarm.sim import bin_snapshots_from_paths
+from tools.commands import planner_config, scenario_from
+from tools.plots import plot_fig5
+
+log = logging.getLogger("swarm")
+
+
+def run(args: argparse.Namespace) -> int:
+    scenario = scenario_from(args)
+    config = planner_config(args)
+    if not planner_class(args.algorithm).distributed:
+        raise OptionError(f"--algorithm {args.algorithm} reads the ground truth: it runs in `swarm sim` only")
+    if args.listen:
+        endpoints([args.listen], "--listen")
+    if args.external_robots and not args.listen:
+        raise OptionError("--external-robots needs --listen tcp/IP:PORT so that robots can reach the router")
+    try:
+        faults = [parse_fault(f, scenario.robots) for f in args.fault or []]
+    except FaultSpecError as e:
+        raise OptionError(str(e)) from None
+    if args.deadline is not None and args.deadline <= 0:
+        raise OptionError(f"--deadline must be > 0, got {args.deadline}")
+    run_id = check_run_id(args.run) if args.run else new_run_id()
+    record = None if args.no_record else (args.record or f"recordings/{run_id}.mcap")
+    sup = Supervisor(scenario, args.algorithm, config, args.listen, args.external_robots, run_id,
+                     deadline_s=args.deadline, join_timeout_s=args.join_timeout,
+                     progress=sys.stderr.isatty() and not args.quiet, record=record, faults=faults)
+    install_signal_handlers()
+    try:
+        result = sup.run()
+    except LaunchError as e:
+        print(f"swarm launch: failed: {e}", file=sys.stderr)
+        return 1
+    except (KeyboardInterrupt, Terminated) as e:
+        print(f"swarm launch: stopped ({e or 'SIGINT'}); all processes ended", file=sys.stderr)
+        return 130
+    print(result.summary())
+    if record:
+        print(f"recording: {record}")
+    json_out = args.json or (None if args.no_files else f"out/launch/{run_id}.json")
+    if json_out:
+        write_result(result, json_out)
+        print(f"run result: {json_out}")
+    if args.plot or (not args.no_files and args.json is None):
+        plot_out = args.plot or f"out/launch/{run_id}.png"
+        snapshots = bin_snapshots_from_paths(scenario.grid.obstacles, result.path_arrays(), config,
+                                             {min(10, scenario.steps), scenario.steps})
+        plot_fig5(scenario.grid.obstacles, result.path_arrays(), snapshots, plot_out, scenario.targets, result.summary())
+        print(f"plot: {plot_out}")
+    if sup.ready_at is not None:
+        log.info("swarm up and ready in %.2f s", sup.ready_at - sup.started_at)
+    return 0

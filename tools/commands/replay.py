@@ -1,0 +1,40 @@
+"""`swarm replay`: re-publish a recording on a bus of its own, or --verify its decisions."""
+
+from __future__ import annotations
+
+import argparse
+
+from swarm.net.commands import endpoints
+from swarm.planners.config import OptionError
+from tools import replay
+from tools.recording import RecordingError
+
+
+def run(args: argparse.Namespace) -> int:
+    if args.speed < 0:
+        raise OptionError(f"--speed must be >= 0, got {args.speed}")
+    if args.listen:
+        endpoints([args.listen], "--listen")
+    try:
+        rec = replay.load(args.file)
+        if args.verify:
+            return verify(args.file, rec)
+        sent = replay.publish(rec, args.speed, args.listen, args.wait)
+    except RecordingError as e:
+        raise OptionError(str(e)) from None
+    print(f"{args.file}: re-published {sent} samples of run {rec.run}")
+    return 0
+
+
+def verify(file: str, rec) -> int:
+    """Re-run every decision of ``rec`` with the core; 0 only if every recorded one matches."""
+    v = replay.verify(rec)
+    for m in v.mismatches[:20]:
+        print(f"mismatch: {m}")
+    verdict = ("all match" if v.ok else f"{len(v.mismatches)} mismatches" if v.mismatches
+               else "nothing to verify (no complete step recorded)")
+    tail = "" if v.unverified_tail is None else f" (truncated: steps from {v.unverified_tail} on not recorded whole)"
+    n_skip = len(v.skipped)
+    skipped = f" ({n_skip} turn{'s' if n_skip != 1 else ''} of robots that made no move gone around)" if n_skip else ""
+    print(f"{file}: {v.decisions} decisions and {v.tokens} tokens re-run with the core: {verdict}{skipped}{tail}")
+    return 0 if v.ok else 1

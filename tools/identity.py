@@ -15,6 +15,10 @@ import sys
 from dataclasses import dataclass
 from pathlib import Path
 
+from swarm.planners import PlannerConfig
+from swarm.sim import simulate
+from world.scenario import build_scenario
+
 HASHES = Path(__file__).with_name("identity.json")
 MAPS = Path(__file__).resolve().parents[1].parent / "shared" / "maps"
 
@@ -53,10 +57,7 @@ def map_spec(name: str) -> str | None:
 
 
 def digest(case: Case) -> str | None:
-    from swarm.planners import PlannerConfig
-    from swarm.sim import simulate
-    from world.scenario import build_scenario
-
+    """SHA-256 of the run's paths and coverage curve; None when its map is not here."""
     spec = map_spec(case.map)
     if spec is None:
         return None

@@ -59,8 +59,11 @@ def _median(values: Sequence[float]) -> float | None:
 
 
 def summarise(row: Row, algorithm: str, records: list[dict], metrics: list) -> dict:
-    records = sorted(records, key=lambda r: r["trial"])
-    agg = aggregate(metrics)
+    """One row's figures; records and their metrics in trial order, whatever order the pool
+    finished them in, so that means (float sums) are the same on every run."""
+    pairs = sorted(zip(records, metrics), key=lambda p: p[0]["trial"])
+    records = [r for r, _ in pairs]
+    agg = aggregate([m for _, m in pairs])
     s95 = [r["steps_to_95"] for r in records if r["steps_to_95"] is not None]
     s100_all = [r["steps_to_100_all"] for r in records if r["steps_to_100_all"] is not None]
     setup = [r["setup_ms"] for r in records]

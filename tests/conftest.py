@@ -128,3 +128,43 @@ def recorded_run(tmp_path_factory):
         yield mcap, doc
     finally:
         s.cleanup()
+
+
+class CpuBurners:
+    """``n`` busy-looping processes, to overload the machine on purpose; started here and ended
+    here, by PID (``with CpuBurners(2): ...``)."""
+
+    def __init__(self, n: int) -> None:
+        self.n = n
+        self.procs: list[subprocess.Popen] = []
+
+    def __enter__(self) -> "CpuBurners":
+        for _ in range(self.n):
+            self.procs.append(subprocess.Popen([sys.executable, "-c", "while True: pass"], stdin=subprocess.DEVNULL,
+                                               start_new_session=True))
+        return self
+
+    def __exit__(self, *exc) -> None:
+        for p in self.procs:
+            if p.poll() is None:
+                p.kill()
+            p.wait(timeout=5)
+
+
+def signal_all(pids, sig: int) -> None:
+    """Send ``sig`` to each PID (ours: found by this test's run id), ignoring those already gone."""
+    for pid in pids:
+        try:
+            os.kill(pid, sig)
+        except ProcessLookupError:
+            pass
+
+
+def wait_for_roles(needle: str, count: int, timeout: float) -> dict[int, str]:
+    """Until ``count`` `swarm` processes carry ``needle`` (or the timeout): PID -> role."""
+    deadline = time.monotonic() + timeout
+    roles = swarm_roles(needle)
+    while len(roles) < count and time.monotonic() < deadline:
+        time.sleep(0.1)
+        roles = swarm_roles(needle)
+    return roles

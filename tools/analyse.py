@@ -60,7 +60,7 @@ from world.maps import GridMap, load_map, reachable_mask
 
 FORMAT = "binswarm.analysis/1"
 EXIT_USAGE = 2
-PHASES = P.MoveMsg.TIMING_KEYS  # sense, exchange, token, decide
+PHASES = P.PHASES  # sense, exchange, token, decide (MoveMsg.timing also has the rx counts)
 LOG_TIMINGS = ("step_to_last_move_ms", "step_to_next_step_ms")
 MAX_LISTED = 50  # missing / duplicate seq numbers listed per sender
 

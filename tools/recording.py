@@ -7,7 +7,10 @@ before the tear is read) and a run recorded in several segments (read as one, in
 :class:`RunIndex` walks the records once. Every sample is decoded and validated (its signature
 too when the run has a secret); the valid ones are filed per step -- the step event, the
 observations per robot, the tokens per receiving robot, the moves per robot, the state the world
-served -- and the bus accounting is kept on the way: records and bytes per key, samples that did
+served -- and the bus accounting is kept on the way. It reads both layouts a run may have: the
+observations in one message from the world (``world/sensed``) or, in recordings made before
+that, one per robot (``robot/K/obs``, and ``world/served/obs/K`` for those the world served); a
+token handed on (``robot/K/token``) or served by a robot that held it (``robot/K/served``): records and bytes per key, samples that did
 not validate, and per sender the envelope sequence numbers, so gaps and duplicates can be found.
 """
 
@@ -116,14 +119,14 @@ class Logged(Generic[M]):
 @dataclass
 class StepIndex:
     """What the recording holds about one step. Each slot keeps the first copy recorded: a later
-    one is a resend (a restarted world announces its step again, the world serves on a key of its
-    own an observation that the robot may also have published)."""
+    one is a resend (a restarted world announces its step again, a copy served on request)."""
 
     step: int
     event: Logged[P.StepMsg] | None = None
-    observations: dict[int, P.ObservationMsg] = field(default_factory=dict)  # robot -> its own or the served one
+    observations: dict[int, P.ObservationMsg] = field(default_factory=dict)  # robot -> its observation
     tokens: dict[int, P.TokenMsg] = field(default_factory=dict)               # receiving robot -> token
-    moves: dict[int, Logged[P.MoveMsg]] = field(default_factory=dict)         # robot -> its move
+    moves: dict[int, Logged[P.MoveMsg]] = field(default_factory=dict)         # robot -> its move, as it sent it
+    served_moves: dict[int, P.MoveMsg] = field(default_factory=dict)          # robot -> its move, as the world served it
     state: P.StateMsg | None = None  # the state the world served to robots that resynchronised
 
     def add(self, log_time: int, env: P.Envelope) -> None:
@@ -131,18 +134,27 @@ class StepIndex:
         if isinstance(m, P.StepMsg):
             if self.event is None:
                 self.event = Logged(log_time, env.seq, m)
+        elif isinstance(m, P.SensedMsg):
+            for o in m.observations:
+                self.observations.setdefault(o.robot, o)
         elif isinstance(m, P.ObservationMsg):
             self.observations.setdefault(m.robot, m)
         elif isinstance(m, P.TokenMsg):
             self.tokens.setdefault(m.to, m)
+        elif isinstance(m, P.HeldMsg):
+            if m.token is not None:
+                self.tokens.setdefault(m.token.to, m.token)
         elif isinstance(m, P.MoveMsg):
-            self.moves.setdefault(m.robot, Logged(log_time, env.seq, m))
+            if env.sender == "world":
+                self.served_moves.setdefault(m.robot, m)
+            else:
+                self.moves.setdefault(m.robot, Logged(log_time, env.seq, m))
         elif isinstance(m, P.StateMsg) and self.state is None:
             self.state = m
 
 
 #: the messages that belong to one step (they carry ``step``)
-STEP_MESSAGES = (P.StepMsg, P.ObservationMsg, P.TokenMsg, P.MoveMsg, P.StateMsg)
+STEP_MESSAGES = (P.StepMsg, P.SensedMsg, P.ObservationMsg, P.TokenMsg, P.HeldMsg, P.MoveMsg, P.StateMsg)
 
 
 @dataclass

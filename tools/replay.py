@@ -4,11 +4,13 @@
   (``--listen``, default a free loopback port), with the recorded spacing divided by
   ``--speed``; liveliness tokens come and go as they did. A live subscriber sees the run again.
 * ``--verify`` re-runs every robot's decision from the recorded inputs -- the step event, the
-  observations (a robot's own, or the copy the world served to peers that missed it), the token
-  it received -- with the core, and checks that the recorded move and the token it handed on
+  observations (the world's one message per step, or in older recordings each robot's own and
+  the copies the world served), the token it received -- with the core, and checks that the recorded move and the token it handed on
   (VBIN bit for bit, decided cells, planned paths, planner data) match. A robot that made no
   move (it died or froze) is skipped, as the swarm went around it; the robot after it planned on
-  a token rebuilt as it did (:func:`swarm.net.robot.token_around`). A robot that made no move the
+  a token rebuilt as it did (:func:`swarm.net.robot.token_around`) from the token handed to the
+  first robot it went around (recorded as handed on, or as that robot or its predecessor served
+  it on request) and the moves it kept clear of (recorded as sent, or as the world served them). A robot that made no move the
   step before resynchronised: it plans on the state the world served (recorded, as every served
   reply is) and, if its process was restarted (its messages' sequence numbers start again), with
   an empty planner memory. The inputs come from :class:`tools.recording.RunIndex` (the first
@@ -75,9 +77,10 @@ def token_gone_around(k: int, order: list[int], idx: int, move: P.MoveMsg, input
         held = inputs.tokens.get(first)
         if held is None:
             return f"no token recorded for robot {first}, whose input robot {me} planned on"
-    if not set(move.kept) <= set(inputs.moves):
+    moves = {**inputs.served_moves, **{i: m.msg for i, m in inputs.moves.items()}}
+    if not set(move.kept) <= set(moves):
         return f"robot {me} kept clear of the moves of {move.kept}, not all recorded"
-    return token_around(k, order, held, move.around, {i: inputs.moves[i].msg for i in move.kept}, shape, lo, hi)
+    return token_around(k, order, held, move.around, {i: moves[i] for i in move.kept}, shape, lo, hi)
 
 
 def verify(rec: Recording) -> Verification:

@@ -91,6 +91,7 @@ class World:
         """
         h, w = self.shape
         cur = {i: (int(r), int(c)) for i, (r, c) in enumerate(self.positions)}
+        at = {cell: i for i, cell in cur.items()}
         nxt = dict(cur)
         refused: list[tuple[int, str]] = []
         for i, cell in proposed.items():
@@ -120,11 +121,11 @@ class World:
                         refused.append((i, "occupied"))
                         changed = True
             for i, cell in list(nxt.items()):
-                for j, other in nxt.items():
-                    if i < j and cell == cur[j] and other == cur[i] and cell != other:
-                        nxt[i], nxt[j] = cur[i], cur[j]
-                        refused.extend([(i, "swap"), (j, "swap")])
-                        changed = True
+                j = at.get(cell)  # the robot standing on the cell i goes to (cells are distinct)
+                if j is not None and i < j and nxt[j] == cur[i] and cell != nxt[j]:
+                    nxt[i], nxt[j] = cur[i], cur[j]
+                    refused.extend([(i, "swap"), (j, "swap")])
+                    changed = True
         for i, cell in nxt.items():
             self.positions[i] = cell
         return Arbitration(self.positions.copy(), refused)

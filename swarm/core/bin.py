@@ -20,10 +20,16 @@ Default: 20 units of BIN time per robot step (4/A) in 4 exact sub-steps of 1/A e
 keeps the activity local, and the global pull of unsearched areas -- the point of the model --
 is lost. The choice changes results, so time, sub-steps and scheme are parameters
 (docs/conventions.md#the-bin).
+
+Because the neighbour input is frozen within a sub-step, a change travels exactly one cell per
+sub-step (:func:`reach`), so a patch of the grid can be integrated on its own, with a halo of
+``substeps`` cells, to the values the whole grid's integration gives it
+(:func:`integrate_patch`, the ``local`` VBIN of the proposed planner).
 """
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Literal
 
@@ -72,17 +78,24 @@ def external_input(searched: np.ndarray, obstacle: np.ndarray, C: float) -> np.n
 
 def lateral_input(Q: np.ndarray, params: BinParams) -> np.ndarray:
     """sum_j W_ij [Q_j]+ over the 8 neighbours; cells outside the map contribute nothing."""
-    pos = np.maximum(Q, 0.0)
     h, w = Q.shape
     padded = np.zeros((h + 2, w + 2))
-    padded[1:-1, 1:-1] = pos
+    np.maximum(Q, 0.0, out=padded[1:-1, 1:-1])
     edge = params.alpha
     diag = params.alpha / np.sqrt(2.0)
     # Sum edge and diagonal neighbours separately: fewer multiplies, and a fixed summation
-    # order keeps results bit-identical wherever the same code runs.
-    edges = padded[:-2, 1:-1] + padded[2:, 1:-1] + padded[1:-1, :-2] + padded[1:-1, 2:]
-    diags = padded[:-2, :-2] + padded[:-2, 2:] + padded[2:, :-2] + padded[2:, 2:]
-    return edge * edges + diag * diags
+    # order keeps results bit-identical wherever the same code runs. In place: the same
+    # operations in the same order as ((a + b) + c) + d, without the temporaries.
+    edges = padded[:-2, 1:-1] + padded[2:, 1:-1]
+    edges += padded[1:-1, :-2]
+    edges += padded[1:-1, 2:]
+    diags = padded[:-2, :-2] + padded[:-2, 2:]
+    diags += padded[2:, :-2]
+    diags += padded[2:, 2:]
+    edges *= edge
+    diags *= diag
+    edges += diags
+    return edges
 
 
 def integrate(Q: np.ndarray, rho: np.ndarray, params: BinParams) -> np.ndarray:
@@ -93,15 +106,63 @@ def integrate(Q: np.ndarray, rho: np.ndarray, params: BinParams) -> np.ndarray:
     excite_ext = np.maximum(rho, 0.0)
     inhibit = np.maximum(-rho, 0.0)
     A, B, D = params.A, params.B, params.D
-    for _ in range(params.substeps):
-        excite = excite_ext + lateral_input(Q, params)
-        if params.scheme == "exact":
-            rate = A + excite + inhibit
-            target = (B * excite - D * inhibit) / rate
-            Q = target + (Q - target) * np.exp(-rate * h)
-        else:
+    if params.scheme != "exact":
+        for _ in range(params.substeps):
+            excite = excite_ext + lateral_input(Q, params)
             Q = Q + h * (-A * Q + (B - Q) * excite - (D + Q) * inhibit)
+        return Q
+    d_inhibit = D * inhibit
+    for _ in range(params.substeps):
+        # target = (B E - D I) / (A + E + I); Q <- target + (Q - target) exp(-(A + E + I) h),
+        # in place, each operation as written (IEEE + and * commute, so the bits are the same)
+        excite = lateral_input(Q, params)
+        excite += excite_ext
+        rate = excite + A
+        rate += inhibit
+        target = excite
+        target *= B
+        target -= d_inhibit
+        target /= rate
+        rate *= -h
+        np.exp(rate, out=rate)
+        Q = Q - target
+        Q *= rate
+        Q += target
     return Q
+
+
+def reach(params: BinParams) -> int:
+    """How far (Chebyshev cells) a change of Q or rho travels during one :func:`integrate`.
+
+    Within a sub-step the neighbour input is frozen, so a cell's new value depends only on its
+    own and its 8 neighbours' values at the start of the sub-step: a change moves exactly one
+    cell per sub-step, ``substeps`` cells per robot step, whatever ``time``, ``alpha`` (W_ij
+    scales how much of it arrives, not how far) and the scheme. No time integrated: no reach.
+    """
+    return params.substeps if params.time > 0 else 0
+
+
+def integrate_patch(Q: np.ndarray, rho: Callable[[slice, slice], np.ndarray], params: BinParams,
+                    rows: slice, cols: slice) -> None:
+    """In place: ``Q[rows, cols]`` advanced as :func:`integrate` of the whole grid would advance it;
+    every other cell keeps its value. ``rho(rs, cs)`` gives the external input on ``[rs, cs]``.
+
+    Only the patch grown by :func:`reach` cells on each side (clipped to the map) is integrated:
+    the frame's outer ring sees zeros beyond it instead of its real neighbours, but that error
+    travels one cell per sub-step and so stops ``reach`` cells inside, short of the patch. Inside
+    the patch the result equals the full integration up to floating-point rounding (the same
+    operations on the same numbers; tests/swarm/core/test_bin.py checks it to 1e-12 on random
+    grids). The cost is the frame's cells, not the map's.
+    """
+    h, w = Q.shape
+    rows, cols = slice(*rows.indices(h)[:2]), slice(*cols.indices(w)[:2])
+    if rows.stop <= rows.start or cols.stop <= cols.start:
+        return
+    m = reach(params)
+    fr = slice(max(rows.start - m, 0), min(rows.stop + m, h))
+    fc = slice(max(cols.start - m, 0), min(cols.stop + m, w))
+    out = integrate(Q[fr, fc], rho(fr, fc), params)
+    Q[rows, cols] = out[rows.start - fr.start:rows.stop - fr.start, cols.start - fc.start:cols.stop - fc.start]
 
 
 def equilibrium(rho: np.ndarray, params: BinParams, tol: float = 1e-12, max_iter: int = 100_000) -> np.ndarray:

@@ -22,7 +22,7 @@ from typing import Any
 import numpy as np
 
 from swarm.core.belief import Belief
-from swarm.core.bin import external_input, integrate
+from swarm.core.bin import external_input, integrate, integrate_patch
 from swarm.core.geometry import DIRECTIONS, window_slices
 from swarm.core.rng import Purpose, rng_for
 
@@ -33,21 +33,29 @@ def decision_order(positions: np.ndarray, seed: int, step: int, alive: np.ndarra
     """Algorithm 4's order: a seeded random first robot, then repeatedly the nearest unordered one.
 
     Distances are Euclidean between current cells, ties broken by the lower id. Robots marked
-    not alive are left out.
+    not alive are left out. The nearest-neighbour chain is O(N^2) by definition; each link is
+    one vectorised pass over the robots (squared distances are exact integers, and ``argmin``
+    returns the first, i.e. lowest-id, of equal ones).
     """
     ids = [i for i in range(len(positions)) if alive is None or alive[i]]
     if not ids:
         return []
-    first = ids[first_in_order(seed, step, len(ids))]
-    order = [first]
-    rest = [i for i in ids if i != first]
-    pos = [(int(r), int(c)) for r, c in np.asarray(positions).tolist()]
-    while rest:
-        r0, c0 = pos[order[-1]]
-        nxt = min(rest, key=lambda i: (pos[i][0] - r0) ** 2 + (pos[i][1] - c0) ** 2)  # ties: the lowest id
-        order.append(nxt)
-        rest.remove(nxt)
+    k = first_in_order(seed, step, len(ids))
+    pos = np.asarray(positions)[ids].astype(np.int64)
+    rows, cols = pos[:, 0].copy(), pos[:, 1].copy()
+    left = np.ones(len(ids), bool)
+    left[k] = False
+    order = [ids[k]]
+    for _ in range(len(ids) - 1):
+        d = (rows - rows[k]) ** 2 + (cols - cols[k]) ** 2
+        d[~left] = _FAR
+        k = int(np.argmin(d))
+        left[k] = False
+        order.append(ids[k])
     return order
+
+
+_FAR = np.iinfo(np.int64).max
 
 
 @lru_cache(maxsize=4096)
@@ -69,32 +77,87 @@ class Token:
     vbin_Q: np.ndarray | None = None
     vbin_searched: np.ndarray | None = None
     extra: dict[str, Any] = field(default_factory=dict)  # planner-specific (e.g. frontier goals)
+    # Lookups kept in step with ``decided`` and ``planned`` (not sent: a received token rebuilds
+    # them once), so a turn costs O(1) in the robots before it, not a pass over all of them.
+    _taken: "_Taken | None" = field(default=None, repr=False, compare=False)
+    _reserved: "_Reserved | None" = field(default=None, repr=False, compare=False)
+
+    def taken(self) -> dict[Cell, int]:
+        """The next cells of the robots that have decided, each with how many claim it."""
+        t = self._taken
+        if t is None or t.decided is not self.decided or t.count != len(self.decided):
+            t = self._taken = _Taken(self.decided)
+        return t.cells
 
     def reserved_mask(self, shape: tuple[int, int]) -> np.ndarray:
-        """O(R_m) as a bool grid: the cells of the paths planned so far this step."""
-        mask = np.zeros(shape, bool)
-        for r, c in self.planned:
-            if 0 <= r < shape[0] and 0 <= c < shape[1]:
-                mask[r, c] = True
-        return mask
+        """O(R_m) as a bool grid: the cells of the paths planned so far this step (read-only)."""
+        m = self._reserved
+        if m is None or m.planned is not self.planned or m.mask.shape != tuple(shape) \
+                or m.count > len(self.planned):
+            m = self._reserved = _Reserved(self.planned, np.zeros(shape, bool))
+        m.catch_up()
+        view = m.mask.view()
+        view.flags.writeable = False
+        return view
+
+
+class _Taken:
+    """``Token.taken``: the next cells in ``decided``, counted; :func:`record_decision` keeps it up."""
+
+    def __init__(self, decided: dict[int, Cell]) -> None:
+        self.decided = decided
+        self.cells: dict[Cell, int] = {}
+        for cell in decided.values():
+            self.add(cell)
+        self.count = len(decided)
+
+    def add(self, cell: Cell) -> None:
+        cell = (int(cell[0]), int(cell[1]))
+        self.cells[cell] = self.cells.get(cell, 0) + 1
+
+    def remove(self, cell: Cell) -> None:
+        cell = (int(cell[0]), int(cell[1]))
+        left = self.cells[cell] - 1
+        if left:
+            self.cells[cell] = left
+        else:
+            del self.cells[cell]
+
+
+class _Reserved:
+    """``Token.reserved_mask``: the mask of ``planned``'s first ``count`` cells (``planned`` only
+    grows within a step: :func:`record_decision` extends it)."""
+
+    def __init__(self, planned: list[Cell], mask: np.ndarray) -> None:
+        self.planned, self.mask, self.count = planned, mask, 0
+
+    def catch_up(self) -> None:
+        h, w = self.mask.shape
+        for r, c in self.planned[self.count:]:
+            if 0 <= r < h and 0 <= c < w:
+                self.mask[r, c] = True
+        self.count = len(self.planned)
 
 
 def legal_moves(obstacle: np.ndarray, positions: np.ndarray, robot: int, token: Token) -> np.ndarray:
     """Which of the 8 headings are legal first moves for ``robot`` given earlier decisions.
 
     A robot that has not decided yet -- later in the order, or out of it (absent, dead: its body
-    is still there) -- keeps its current cell.
+    is still there) -- keeps its current cell. Only the robots next to this one can block it, so
+    they are found with one vectorised pass over the positions, and the decided robots' cells
+    come from the token's running count (no loop over the robots in Python).
     """
     h, w = obstacle.shape
-    here = positions[robot]
-    blocked: set[Cell] = set(token.decided.values())
-    for other in range(len(positions)):
-        if other != robot and other not in token.decided:
-            blocked.add((int(positions[other][0]), int(positions[other][1])))
+    pos = np.asarray(positions)
+    r0, c0 = int(pos[robot][0]), int(pos[robot][1])
+    near = np.flatnonzero((np.abs(pos[:, 0] - r0) <= 1) & (np.abs(pos[:, 1] - c0) <= 1)).tolist()
+    waiting = {(int(pos[o][0]), int(pos[o][1])) for o in near if o != robot and o not in token.decided}
+    taken = token.taken()
     legal = np.zeros(len(DIRECTIONS), bool)
     for d, (dr, dc) in enumerate(DIRECTIONS):
-        r, c = int(here[0] + dr), int(here[1] + dc)
-        legal[d] = 0 <= r < h and 0 <= c < w and not obstacle[r, c] and (r, c) not in blocked
+        r, c = r0 + int(dr), c0 + int(dc)
+        legal[d] = 0 <= r < h and 0 <= c < w and not obstacle[r, c] and (r, c) not in taken \
+            and (r, c) not in waiting
     return legal
 
 
@@ -104,22 +167,43 @@ def start_vbin(token: Token, belief: Belief) -> None:
     token.vbin_searched = belief.searched.copy()
 
 
-def update_vbin(token: Token, belief: Belief, path: tuple[Cell, ...]) -> None:
+def update_vbin(token: Token, belief: Belief, path: tuple[Cell, ...], around: Cell | None = None,
+                radius: int = 0) -> None:
     """Algorithm 3: unsearched cells in the windows of the predicted cells get rho = 0, then one
-    BIN update (eq. 4) of the VBIN."""
+    BIN update (eq. 4) of the VBIN.
+
+    ``around`` None (the paper's): the whole VBIN is integrated. Otherwise only the cells within
+    Chebyshev ``radius`` of ``around`` (the deciding robot's cell) are, to what the whole-grid
+    integration would give them (:func:`swarm.core.bin.integrate_patch`); every other cell keeps
+    its value (the ``local`` VBIN of ``swarm.planners.proposed.ProposedParams``, which derives
+    the radius). The token's VBIN arrays are its own (:func:`start_vbin` copies) and are updated
+    in place.
+    """
     assert token.vbin_Q is not None and token.vbin_searched is not None
-    swept = token.vbin_searched.copy()
+    swept = token.vbin_searched
     for cell in path:
         rs, cs = window_slices(swept.shape, cell)
         swept[rs, cs] = True
-    rho = external_input(swept, belief.obstacle & belief.searched, belief.params.C)
-    token.vbin_Q = integrate(token.vbin_Q, rho, belief.params)
-    token.vbin_searched = swept
+    params = belief.params
+    if around is None:
+        token.vbin_Q = integrate(token.vbin_Q, external_input(swept, belief.obstacle & belief.searched, params.C),
+                                 params)
+        return
+    r, c = around
+    integrate_patch(token.vbin_Q,
+                    lambda rs, cs: external_input(swept[rs, cs], belief.obstacle[rs, cs] & belief.searched[rs, cs],
+                                                  params.C),
+                    params, slice(max(r - radius, 0), r + radius + 1), slice(max(c - radius, 0), c + radius + 1))
 
 
 def record_decision(token: Token, robot: int, next_cell: Cell, path: tuple[Cell, ...]) -> None:
     """Write a robot's next cell and planned path into the token for the robots after it."""
+    taken = token._taken
+    fresh = taken is not None and taken.decided is token.decided and taken.count == len(token.decided)
+    if fresh and robot in token.decided:
+        taken.remove(token.decided[robot])
     token.decided[robot] = next_cell
+    if fresh:
+        taken.add(next_cell)
+        taken.count = len(token.decided)
     token.planned.extend(path)
-
-

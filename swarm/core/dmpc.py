@@ -113,24 +113,25 @@ class Plan:
     value: float
 
 
-def objective(activity: np.ndarray, obstacle: np.ndarray, reserved: np.ndarray,
+def objective(activity: np.ndarray, obstacle: np.ndarray, reserved: np.ndarray | None,
               cell: tuple[int, int], prev_heading: int | None, params: DmpcParams) -> np.ndarray:
     """J^(L) (eq. 22) for every sequence: beta1 * sum J1 + beta2 * sum J2.
 
-    ``reserved`` marks O(R_m), the cells on paths planned earlier in the decision order.
+    ``reserved`` marks O(R_m), the cells on paths planned earlier in the decision order (None:
+    none). Only the (2L+3)^2 patch around ``cell`` of each grid is read.
     """
     table = sequence_table(params.horizon)
     radius = table.radius
-    gain_values = np.where(obstacle, 0.0, activity)
-    gain = np.append(patch(gain_values, cell, radius, 0.0).ravel(), 0.0)  # + sentinel
-    blocked = (patch(obstacle, cell, radius, True) | patch(reserved, cell, radius, True)).ravel()
+    known = patch(obstacle, cell, radius, True)  # outside the map counts as an obstacle
+    gain = np.append(np.where(known, 0.0, patch(activity, cell, radius, 0.0)).ravel(), 0.0)  # + sentinel
+    blocked = (known if reserved is None else known | patch(reserved, cell, radius, True)).ravel()
     sums = gain[table.new_cells].sum(axis=2)  # (S, L)
     j1 = np.where(blocked[table.pos_index], params.j_min, sums / (params.eta * params.q_max))
     j2 = -table.turn_cost[N_HEADINGS if prev_heading is None else prev_heading]
     return params.beta1 * j1.sum(axis=1) + params.beta2 * j2
 
 
-def plan(activity: np.ndarray, obstacle: np.ndarray, reserved: np.ndarray, cell: tuple[int, int],
+def plan(activity: np.ndarray, obstacle: np.ndarray, reserved: np.ndarray | None, cell: tuple[int, int],
          prev_heading: int | None, legal_first: np.ndarray, params: DmpcParams,
          rng_factory) -> Plan:
     """Eq. (23): the best sequence whose first move is legal; ties drawn with the seeded RNG.

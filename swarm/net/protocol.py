@@ -70,21 +70,9 @@ def key_config(run: str) -> str:
     return f"{root(run)}/world/config"
 
 
-def key_sense(run: str, robot: int) -> str:
-    """Queryable (world): the robot's 3x3 window at the current step."""
-    return f"{root(run)}/world/sense/{robot}"
-
-
-def key_obs_query(run: str, robot: int | str = "*") -> str:
-    """Queryable (world): robot ``robot``'s observation of the current step, for any robot that
-    missed it on the bus (a frozen or slow peer)."""
-    return f"{root(run)}/world/obs/{robot}"
-
-
 def key_obs_served(run: str, robot: int | str = "*") -> str:
-    """World -> all: an observation the world served through :func:`key_obs_query`, published
-    once, so that a recording holds every observation a decision was made on (the robot's own
-    never reached the bus when it died or froze before publishing it)."""
+    """(Recordings made before the world sent :func:`key_sensed`) an observation the world
+    served on request to a robot that missed a peer's; read, no longer written."""
     return f"{root(run)}/world/served/obs/{robot}"
 
 
@@ -105,13 +93,31 @@ def key_step(run: str) -> str:
     return f"{root(run)}/world/step"
 
 
+def key_sensed(run: str) -> str:
+    """World -> robots: every robot's observation of the step, in one message, published just
+    before the step event (:class:`SensedMsg`)."""
+    return f"{root(run)}/world/sensed"
+
+
+def key_moves_query(run: str) -> str:
+    """Queryable (world): the moves of the current step it has so far, for a robot that goes
+    around robots in the decision chain (:class:`MovesMsg`)."""
+    return f"{root(run)}/world/moves"
+
+
+def key_move_served(run: str, robot: int | str = "*") -> str:
+    """World -> all: a move the world served through :func:`key_moves_query`, published once."""
+    return f"{root(run)}/world/served/move/{robot}"
+
+
 def key_done(run: str) -> str:
     """World -> all: the run result (the binswarm.run/1 JSON document, :meth:`RunResult.to_json`)."""
     return f"{root(run)}/world/done"
 
 
 def key_obs(run: str, robot: int | str = "*") -> str:
-    """Robot -> all robots: its observation of one step."""
+    """(Recordings made before the world sent :func:`key_sensed`) a robot's observation of one
+    step, published to all robots; read, no longer written."""
     return f"{root(run)}/robot/{robot}/obs"
 
 
@@ -123,6 +129,18 @@ def key_token(run: str, robot: int | str = "*") -> str:
 def key_move(run: str, robot: int | str = "*") -> str:
     """Robot -> world: its chosen next cell and planned path."""
     return f"{root(run)}/robot/{robot}/move"
+
+
+def key_held(run: str, robot: int | str = "*") -> str:
+    """Queryable (robot): where the decision chain of a step is at this robot (:class:`HeldMsg`),
+    for a robot later in the order that waited too long for its token."""
+    return f"{root(run)}/robot/{robot}/held"
+
+
+def key_held_served(run: str, robot: int | str = "*") -> str:
+    """Robot -> all: a :class:`HeldMsg` with a token it served through :func:`key_held`,
+    published once, so that a recording holds every token a decision was made on."""
+    return f"{root(run)}/robot/{robot}/served"
 
 
 def role_of_robot(robot: int) -> str:
@@ -158,6 +176,7 @@ MapCell = tuple[NonNeg, NonNeg]  # a cell on the map: the upper bounds are the r
 Text = Annotated[str, Meta(max_length=4096)]
 Name = Annotated[str, Meta(max_length=64)]
 PHASES = ("sense", "exchange", "token", "decide")
+RX = ("rx_bytes", "rx_msgs")  # what the robot's bus received during the step (MoveMsg.timing)
 
 
 def _upto(n: int, item: Any) -> Any:
@@ -269,6 +288,8 @@ class RunConfig(Message):
 
 
 class SenseRequest(Message):
+    """A robot's query about one step (sense, state, moves, held): who asks, for which step."""
+
     KIND: ClassVar[str] = "sense?"
     robot: NonNeg
     step: NonNeg
@@ -341,14 +362,15 @@ class MoveMsg(Message, omit_defaults=True):
     left off the wire and read back empty: a move that went around no one carries neither."""
 
     KIND: ClassVar[str] = "move"
-    TIMING_KEYS: ClassVar[tuple[str, ...]] = PHASES
+    TIMING_KEYS: ClassVar[tuple[str, ...]] = PHASES + RX
     robot: NonNeg
     step: NonNeg
     cell: MapCell  # the next cell (== current for a stay)
     path: _upto(64, Cell)
     #: where this robot's step went, in ms: "sense" (query), "exchange" (waiting for everyone's
-    #: observations + BIN update), "token" (waiting for the predecessor), "decide" (planning)
-    timing: dict[Literal[PHASES], Finite] = {}
+    #: observations + BIN update), "token" (waiting for the predecessor), "decide" (planning);
+    #: "rx_bytes", "rx_msgs": what the robot received since its previous move (counts, not ms)
+    timing: dict[Literal[PHASES + RX], Finite] = {}
     #: the robots the decision chain went around for this decision (it planned on the input of
     #: the first of them), and those of them whose moves it kept clear of; empty normally
     around: _upto(4096, NonNeg) = []
@@ -383,6 +405,64 @@ class StepMsg(Message):
         limits.check_robots("refused", (r for r, _ in self.refused))
 
 
+class SensedMsg(Message):
+    """World -> robots: every counted robot's observation of step ``step`` (the world senses for
+    all of them), so that each robot receives one message instead of one per peer."""
+
+    KIND: ClassVar[str] = "sensed"
+    step: NonNeg
+    observations: _upto(100_000, ObservationMsg)
+
+    def check(self, limits: Limits) -> None:
+        limits.check_step(self.step)
+        robots = [o.robot for o in self.observations]
+        if len(set(robots)) != len(robots):
+            raise ProtocolError("observations: repeated robot")
+        for o in self.observations:
+            if o.step != self.step:
+                raise ProtocolError("observations: not of this step")
+            o.check(limits)
+
+
+class MovesMsg(Message):
+    """The world's reply to a moves query: the moves of step ``step`` it has received so far."""
+
+    KIND: ClassVar[str] = "moves"
+    step: NonNeg
+    moves: _upto(100_000, MoveMsg)
+
+    def check(self, limits: Limits) -> None:
+        limits.check_step(self.step)
+        for m in self.moves:
+            if m.step != self.step:
+                raise ProtocolError("moves: not of this step")
+            m.check(limits)
+
+
+class HeldMsg(Message):
+    """A robot's reply to a held query: where step ``step``'s decision chain is at ``robot``.
+
+    ``stage`` 0: it has not received its input (or sits the step out); 1: it holds its input --
+    ``token`` is the token it received (None for the first robot in the order, which starts the
+    chain) -- and has not handed a token on; 2: it handed ``token`` on to its successor.
+    ``age_ms``: for how long it has been at that stage. A robot that went around others in the
+    chain plans on no received token: it answers 0 until it hands its token on."""
+
+    KIND: ClassVar[str] = "held"
+    robot: NonNeg
+    step: NonNeg
+    stage: Annotated[int, Meta(ge=0, le=2)]
+    age_ms: Annotated[float, Meta(ge=0, le=sys.float_info.max)] = 0.0
+    token: TokenMsg | None = None
+
+    def check(self, limits: Limits) -> None:
+        limits.check_robot_step(self.robot, self.step)
+        if self.token is not None:
+            if self.stage == 0 or self.token.step != self.step or (self.stage == 1 and self.token.to != self.robot):
+                raise ProtocolError("token: not what this robot holds at this stage")
+            self.token.check(limits)
+
+
 class StateMsg(Message):
     """The world's copy of the shared belief after step ``step``'s sensing and BIN update."""
 
@@ -414,7 +494,7 @@ class DoneMsg(Message):
 
 
 MESSAGES: dict[str, type[Message]] = {m.KIND: m for m in (RunConfig, SenseRequest, ObservationMsg, TokenMsg, MoveMsg,
-                                                           StepMsg, StateMsg, DoneMsg)}
+                                                           StepMsg, SensedMsg, MovesMsg, HeldMsg, StateMsg, DoneMsg)}
 
 
 # ------------------------------------------------------------------------------ envelope

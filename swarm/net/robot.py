@@ -1,8 +1,10 @@
 """`swarm robot`: one robot as its own OS process, over Zenoh.
 
-Each step: wait for the world's step event -> sense (query the world) -> publish the
-observation -> merge everyone's observations -> BIN update -> the decision chain (wait for the
-predecessor's token, or start it) -> send the move to the world and the token to the successor.
+Each step: wait for the world's step event and its observations of every robot (one message)
+-> merge them -> BIN update -> the decision chain (wait for the predecessor's token, or start
+it) -> send the move to the world and the token to the successor. A robot receives only its own
+token; where the chain is, when a token is late, it asks the robots before it (each serves what
+it holds) and the world (the moves so far).
 The maths is the core's (swarm.core.belief, swarm.core.cooperation, swarm.planners): this module only adds
 transport and waiting, so the paths equal `swarm sim`'s.
 """
@@ -11,10 +13,12 @@ from __future__ import annotations
 
 import logging
 import queue
+import threading
 import time
 from dataclasses import dataclass, field
 
 import numpy as np
+import zenoh
 
 from swarm.net import protocol as P
 from swarm.core.belief import Belief, Observation
@@ -76,13 +80,11 @@ def observation_of(msg: P.ObservationMsg) -> Observation:
 
 @dataclass
 class Mailbox:
-    """Messages that arrived early (or from every peer) wait here until their step comes."""
+    """Messages that arrived early wait here until their step comes."""
 
     steps: dict[int, P.StepMsg] = field(default_factory=dict)
-    obs: dict[int, dict[int, P.ObservationMsg]] = field(default_factory=dict)
+    sensed: dict[int, P.SensedMsg] = field(default_factory=dict)  # step -> every robot's observation
     tokens: dict[tuple[int, int], P.TokenMsg] = field(default_factory=dict)  # (step, to) -> token
-    token_times: dict[tuple[int, int], float] = field(default_factory=dict)  # when it arrived here
-    moves: dict[tuple[int, int], P.MoveMsg] = field(default_factory=dict)  # (step, robot) -> move
     present: set[str] = field(default_factory=set)  # roles whose liveliness token is up
     done: P.DoneMsg | None = None
 
@@ -94,13 +96,10 @@ class Mailbox:
         msg = inbound.env.msg if inbound.env else None
         if isinstance(msg, P.StepMsg):
             self.steps[msg.step] = msg
-        elif isinstance(msg, P.ObservationMsg):
-            self.obs.setdefault(msg.step, {})[msg.robot] = msg
+        elif isinstance(msg, P.SensedMsg):
+            self.sensed[msg.step] = msg
         elif isinstance(msg, P.TokenMsg):
             self.tokens[(msg.step, msg.to)] = msg
-            self.token_times.setdefault((msg.step, msg.to), time.monotonic())
-        elif isinstance(msg, P.MoveMsg):
-            self.moves[(msg.step, msg.robot)] = msg
         elif isinstance(msg, P.DoneMsg):
             self.done = msg
 
@@ -112,11 +111,68 @@ class Mailbox:
     def forget_before(self, step: int) -> None:
         for k in [k for k in self.steps if k < step]:
             del self.steps[k]
-        for k in [k for k in self.obs if k < step]:
-            del self.obs[k]
-        for d in (self.tokens, self.token_times, self.moves):
-            for k in [k for k in d if k[0] < step]:
-                del d[k]
+        for k in [k for k in self.sensed if k < step]:
+            del self.sensed[k]
+        for k in [k for k in self.tokens if k[0] < step]:
+            del self.tokens[k]
+
+
+class Chain:
+    """What this robot holds in each step's decision chain, for the robots after it that ask
+    (:meth:`RobotProcess.on_held`, on zenoh's threads): the token it received and when, the
+    token it handed on and when, or, first in the order, when it started the chain."""
+
+    def __init__(self, robot: int) -> None:
+        self.robot = robot
+        self.inputs: dict[int, tuple[P.TokenMsg, float]] = {}
+        self.outputs: dict[int, tuple[P.TokenMsg, float]] = {}
+        self.first: dict[int, float] = {}
+        self.served: set[tuple[int, int]] = set()  # (step, stage) of replies with a token already published
+        self.to_publish: list[P.HeldMsg] = []
+        self._lock = threading.Lock()
+
+    def received(self, msg: P.TokenMsg) -> None:
+        with self._lock:
+            self.inputs.setdefault(msg.step, (msg, time.monotonic()))
+
+    def started(self, step: int) -> None:
+        with self._lock:
+            self.first.setdefault(step, time.monotonic())
+
+    def handed_on(self, msg: P.TokenMsg) -> None:
+        with self._lock:
+            self.outputs.setdefault(msg.step, (msg, time.monotonic()))
+
+    def held(self, step: int) -> P.HeldMsg:
+        """Where the chain of ``step`` is here; a reply with a token is queued for publishing, once."""
+        now = time.monotonic()
+        with self._lock:
+            if step in self.outputs:
+                tok, t = self.outputs[step]
+                out = P.HeldMsg(self.robot, step, 2, (now - t) * 1e3, tok)
+            elif step in self.inputs:
+                tok, t = self.inputs[step]
+                out = P.HeldMsg(self.robot, step, 1, (now - t) * 1e3, tok)
+            elif step in self.first:
+                out = P.HeldMsg(self.robot, step, 1, (now - self.first[step]) * 1e3)
+            else:
+                out = P.HeldMsg(self.robot, step, 0)
+            if out.token is not None and (step, out.stage) not in self.served:
+                self.served.add((step, out.stage))
+                self.to_publish.append(out)
+        return out
+
+    def take_published(self) -> list[P.HeldMsg]:
+        with self._lock:
+            out, self.to_publish = self.to_publish, []
+        return out
+
+    def forget_before(self, step: int) -> None:
+        with self._lock:
+            for d in (self.inputs, self.outputs, self.first):
+                for k in [k for k in d if k < step]:
+                    del d[k]
+            self.served = {w for w in self.served if w[0] >= step}
 
 
 @dataclass(frozen=True)
@@ -130,16 +186,18 @@ class Faults:
 class RobotProcess:
     """One robot. Tolerates peers that die, freeze or restart, and a world that restarts.
 
-    Waiting is bounded everywhere: a peer's observation that does not come within a quarter of
-    the step deadline is fetched from the world; a predecessor that is gone, or silent for a
-    quarter of the deadline, is skipped -- the robot takes over from the last token it saw
-    handed down the order. A robot that finds itself behind (frozen, restarted) fetches the
-    shared map and BIN from the world and rejoins.
+    Waiting is bounded everywhere: a robot whose token does not come within a quarter of the
+    step deadline, or whose predecessor goes away, asks the robots before it where the chain is;
+    a holder that is gone, or has sat on its input for that long, is skipped -- the robot takes
+    over from the last token handed down the order, keeping clear of the moves the skipped
+    robots made (from the world). A robot that finds itself behind (frozen, restarted) fetches
+    the shared map and BIN from the world and rejoins.
     """
 
     def __init__(self, bus: Bus, robot: int, timeout: float = 30.0, faults: Faults = Faults()) -> None:
         self.bus, self.robot, self.timeout, self.faults = bus, robot, timeout, faults
         self.mail = Mailbox()
+        self.chain = Chain(robot)
         self.config: P.RunConfig | None = None
         self.last_move: P.MoveMsg | None = None
         self.skips = 0  # predecessors skipped
@@ -158,10 +216,28 @@ class RobotProcess:
                 if fail:
                     raise RobotError(f"robot {self.robot}: timed out waiting for {what}")
                 return None
-            try:
-                self.mail.put(self.bus.inbox.get(timeout=min(left, 0.05)))
-            except queue.Empty:
-                pass
+            self.take_one(min(left, 0.05))
+
+    def take_one(self, timeout: float) -> None:
+        """Publish the replies served since the last call, then file one inbox item (if one comes)."""
+        for held in self.chain.take_published():
+            self.bus.publish(P.key_held_served(self.bus.run, self.robot), held)
+        try:
+            self.mail.put(self.bus.inbox.get(timeout=timeout))
+        except queue.Empty:
+            pass
+
+    def on_token(self, inbound: Inbound) -> None:
+        """A token addressed to this robot (zenoh thread): noted for the robots that ask, then filed."""
+        self.chain.received(inbound.env.msg)
+        self.bus.inbox.put(inbound)
+
+    def on_held(self, query: zenoh.Query) -> None:
+        """Any robot may ask where a step's chain is here; a reply that carries a token is also
+        published once (:func:`swarm.net.protocol.key_held_served`), so the recording has it."""
+        env = self.bus.request(query)
+        if env is not None and P.robot_of_role(env.sender) is not None:
+            self.bus.reply(query, self.chain.held(env.msg.step))
 
     def query_world(self, key: str, msg, expect: type, what: str):
         """A world query with bounded retries and backoff (the world may be restarting)."""
@@ -180,61 +256,81 @@ class RobotProcess:
         return self.query_world(P.key_config(self.bus.run), None, P.RunConfig, "no world for this run")
 
     # -- one step's pieces -----------------------------------------------------------------
-    def gather(self, step: int, wanted: set[int], wait_s: float) -> dict[int, P.ObservationMsg] | None:
-        """Everyone's observation of the step; the ones that do not arrive come from the world.
-        None when the world has moved on meanwhile (this robot was frozen or slow): a decision on
-        part of the step's observations would be stale and would not be the core's."""
-        have = lambda: self.mail.obs.get(step) if wanted <= set(self.mail.obs.get(step, {})) else None  # noqa: E731
-        got = self.pump(have, f"observations of step {step}", timeout=wait_s, fail=False)
-        if got is None:
-            got = self.mail.obs.setdefault(step, {})
-            for i in sorted(wanted - set(got)):
-                obs = self.query_world(P.key_obs_query(self.bus.run, i), P.SenseRequest(i, step), P.ObservationMsg,
-                                       f"observation of robot {i}")
-                if obs.step != step:
-                    return None
-                got[i] = obs
-        return got
-
     def token_for(self, step: int, order: list[int], shape, lo: float, hi: float,
                   wait_s: float) -> tuple[Token, list[int], list[int]]:
         """(the token this robot plans on, the robots the chain went around for it, those of them
         whose moves it kept clear of): normally its predecessor's token, around nobody.
 
-        Every robot hears every token, so it knows where the chain is: the *holder* is the
+        Only its own token comes to a robot. When it has waited ``wait_s`` for it, or a robot
+        before it goes away, it asks where the chain is (:meth:`locate`): the *holder* is the
         latest robot before it that has received its input. A holder that is gone, or has sat on
-        its input for ``wait_s``, is skipped -- by the first robot after it that is still
-        present, so the chain never forks (after ``2 * wait_s`` by whoever waits, in case the
-        robots in between are frozen too). The skipped robots' moves, if they made any, are
-        recorded in the token so that nobody collides with them.
+        its input for ``wait_s``, is skipped -- by the first robot after it that is still present,
+        so the chain never forks (after ``2 * wait_s`` by whoever waits, in case the robots in
+        between are frozen too). The skipped robots' moves, if they made any, are recorded in
+        the token so that nobody collides with them. In a fault-free run nobody asks.
         """
         me = order.index(self.robot)
         if me == 0:
+            self.chain.started(step)
             return Token(step, order), [], []
         t0 = time.monotonic()
+        ask_at = t0 + wait_s
+        gone = lambda r: P.role_of_robot(r) not in self.mail.present  # noqa: E731
+        seen_gone: set[int] = set()
         while True:
             msg = self.mail.tokens.get((step, self.robot))
             if msg is not None:
                 return token_from_msg(msg, shape, lo, hi), [], []
-            j = max([i for i in range(1, me) if (step, order[i]) in self.mail.tokens] + [0])
-            since = self.mail.token_times.get((step, order[j]), t0) if j > 0 else t0
-            waited = time.monotonic() - max(since, t0)
-            gone = lambda r: P.role_of_robot(r) not in self.mail.present  # noqa: E731
-            stuck = gone(order[j]) or waited > wait_s
-            if stuck and (all(gone(r) for r in order[j + 1:me]) or waited > 2 * wait_s):
-                return self.take_over(step, order, j, me, shape, lo, hi)
-            try:
-                self.mail.put(self.bus.inbox.get(timeout=0.01))
-            except queue.Empty:
-                pass
+            now_gone = {r for r in order[:me] if gone(r)}
+            if time.monotonic() >= ask_at or now_gone - seen_gone:
+                seen_gone = now_gone
+                where = self.locate(step, order, me, t0, wait_s)
+                if isinstance(where, P.TokenMsg):  # handed to this robot and on its way: take it
+                    return token_from_msg(where, shape, lo, hi), [], []
+                j, held, since = where
+                waited = time.monotonic() - max(since, t0)
+                stuck = gone(order[j]) or waited > wait_s
+                if stuck and (all(gone(r) for r in order[j + 1:me]) or waited > 2 * wait_s):
+                    return self.take_over(step, order, j, me, held, shape, lo, hi)
+                # ask again when the holder will have sat on its input long enough (or someone goes)
+                ask_at = max(max(since, t0) + (2 if stuck else 1) * wait_s, time.monotonic() + 0.01)
+            self.take_one(min(max(ask_at - time.monotonic(), 0.001), 0.1))  # any inbox item wakes it up
 
-    def take_over(self, step: int, order: list[int], j: int, me: int, shape, lo: float,
-                  hi: float) -> tuple[Token, list[int], list[int]]:
-        """Plan on the input of ``order[j]`` as if ``order[j:me]`` had not been there (what
-        :meth:`token_for` returns; the move names both lists, so replay can rebuild the token)."""
-        held = self.mail.tokens.get((step, order[j])) if j > 0 else None
-        moves = {r: m for (k, r), m in self.mail.moves.items() if k == step}
+    def locate(self, step: int, order: list[int], me: int, t0: float,
+               wait_s: float) -> tuple[int, P.TokenMsg | None, float] | P.TokenMsg:
+        """Where the chain of ``step`` is: (the holder's index in the order, the token it received
+        (None for the first robot), since when, by this clock), asking the robots before this one
+        from the nearest back (each reply is bounded in time; a gone robot is not asked); or the
+        token handed to this robot, when its predecessor says it has sent it."""
+        timeout = min(max(wait_s / 2, 0.05), 1.0)
+        for i in range(me - 1, -1, -1):
+            r = order[i]
+            if P.role_of_robot(r) not in self.mail.present:
+                continue
+            env = self.bus.query(P.key_held(self.bus.run, r), P.SenseRequest(self.robot, step), P.HeldMsg, timeout)
+            rep = None if env is None else env.msg
+            if rep is None or rep.step != step or rep.stage == 0:
+                continue
+            tok = rep.token
+            if tok is not None and tok.order != order:
+                continue
+            since = time.monotonic() - rep.age_ms / 1e3
+            if rep.stage == 2 and tok is not None and tok.to == order[i + 1]:
+                return tok if i + 1 == me else (i + 1, tok, since)
+            if rep.stage == 1 and (i == 0 or tok is not None):
+                return i, (tok if i > 0 else None), since
+        return 0, None, t0
+
+    def take_over(self, step: int, order: list[int], j: int, me: int, held: P.TokenMsg | None, shape,
+                  lo: float, hi: float) -> tuple[Token, list[int], list[int]]:
+        """Plan on the input of ``order[j]`` (``held``) as if ``order[j:me]`` had not been there
+        (what :meth:`token_for` returns; the move names both lists, so replay can rebuild the
+        token), keeping clear of the moves they made, which the world has."""
         around = order[j:me]
+        env = self.bus.query(P.key_moves_query(self.bus.run), P.SenseRequest(self.robot, step), P.MovesMsg,
+                             timeout=1.0)
+        moves = {} if env is None or env.msg.step != step else {m.robot: m for m in env.msg.moves
+                                                                 if m.robot in around}
         self.skips += me - j
         log.warning("robot %d: step %d: went around %s in the decision chain", self.robot, step, around)
         kept = [r for r in around if r in moves]
@@ -255,7 +351,9 @@ class RobotProcess:
             return
         if f.delay_token_ms > 0:
             time.sleep(f.delay_token_ms / 1e3)
-        self.bus.publish(P.key_token(self.bus.run, succ), token_to_msg(token, succ, shape))
+        msg = token_to_msg(token, succ, shape)
+        self.bus.publish(P.key_token(self.bus.run, succ), msg)
+        self.chain.handed_on(msg)
 
     # -- the run ---------------------------------------------------------------------------
     def run(self) -> int:
@@ -272,11 +370,12 @@ class RobotProcess:
         wait_s = max(cfg.deadline_s / 4, 0.05)
         self.bus.watch_liveliness(P.key_alive_all(run))
         self.bus.subscribe(P.key_step(run), P.StepMsg)
+        self.bus.subscribe(P.key_sensed(run), P.SensedMsg)
         self.bus.subscribe(P.key_done(run), P.DoneMsg)
-        self.bus.subscribe(P.key_obs(run), P.ObservationMsg)
-        self.bus.subscribe(P.key_token(run), P.TokenMsg)
-        self.bus.subscribe(P.key_move(run), P.MoveMsg)
+        self.bus.subscribe(P.key_token(run, self.robot), P.TokenMsg, on=self.on_token)
+        self.bus.serve(P.key_held(run, self.robot), self.on_held)
         self.bus.declare_alive(P.role_of_robot(self.robot))
+        rx_before = self.bus.received()
         belief: Belief | None = None  # None: must resync before deciding
         heading: int | None = None
         memory: dict = {}
@@ -299,14 +398,16 @@ class RobotProcess:
                 step, belief = k + 1, None
                 continue
             t_start = time.perf_counter()
-            obs = self.query_world(P.key_sense(run, self.robot), P.SenseRequest(self.robot, k), P.ObservationMsg,
-                                   f"sense at step {k}")
+            # the world publishes the observations just before the event: normally they are here
+            sensed = self.pump(lambda: self.mail.sensed.get(k) or self.mail.latest_step(k + 1),
+                               f"the observations of step {k}")
             t_sensed = time.perf_counter()
-            if obs.step != k or obs.cell != here:
-                step = k + 1 if obs.step > k else k
-                belief = None  # the world moved on while we asked: take the next event, and resync then
+            got = {o.robot: o for o in sensed.observations} if isinstance(sensed, P.SensedMsg) else {}
+            if set(got) != {i for i in range(cfg.robots) if alive[i]} or got[self.robot].cell != here:
+                log.warning("robot %d: the world moved on before it had step %d's observations: it sits the step "
+                            "out", self.robot, k)
+                step, belief = k + 1, None  # take the next event, and resync then
                 continue
-            self.bus.publish(P.key_obs(run, self.robot), obs)
             if belief is None and k > 0:
                 state = self.resync(k, shape, config)
                 if state is None:
@@ -321,12 +422,6 @@ class RobotProcess:
                 if prev_cell is not None:
                     d = heading_of((here[0] - prev_cell[0], here[1] - prev_cell[1]))
                     heading = d if d is not None else heading
-                got = self.gather(k, {i for i in range(cfg.robots) if alive[i]}, wait_s)
-                if got is None:
-                    log.warning("robot %d: the world moved on while it gathered step %d: it sits the step out",
-                                self.robot, k)
-                    step, belief = k + 1, None
-                    continue
                 for i in sorted(got):
                     belief.apply(observation_of(got[i]))
                 belief.update_bin()
@@ -340,13 +435,18 @@ class RobotProcess:
             t_done = time.perf_counter()
             timing = {"sense": t_sensed - t_start, "exchange": t_merged - t_sensed, "token": t0 - t_merged,
                       "decide": t_done - t0}
-            self.last_move = P.MoveMsg(self.robot, k, decision.next_cell(here), list(decision.path),
-                                       {key: v * 1e3 for key, v in timing.items()}, around, kept)
+            timing = {key: v * 1e3 for key, v in timing.items()}
+            rx = self.bus.received()
+            timing["rx_bytes"], timing["rx_msgs"] = rx[0] - rx_before[0], rx[1] - rx_before[1]
+            rx_before = rx
+            self.last_move = P.MoveMsg(self.robot, k, decision.next_cell(here), list(decision.path), timing,
+                                       around, kept)
             self.bus.publish(P.key_move(run, self.robot), self.last_move)
             me = order.index(self.robot)
             if me + 1 < len(order):
                 self.send_token(token, order[me + 1], shape)
             self.mail.forget_before(k + 1)
+            self.chain.forget_before(k - 1)  # a peer may still ask about this step and the one before
             step = k + 1
 
     def repeat_request(self, step: int):

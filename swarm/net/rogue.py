@@ -30,9 +30,9 @@ def target_keys(run: str, key: str, robots: int) -> list[str]:
     """The keys to flood: ``key`` under the run, or for ``all`` every step, done and robot key."""
     if key != "all":
         return [f"{P.root(run)}/{key.strip('/')}"]
-    keys = [P.key_step(run), P.key_done(run)]
+    keys = [P.key_step(run), P.key_sensed(run), P.key_done(run)]
     for i in range(robots):
-        keys += [P.key_obs(run, i), P.key_token(run, i), P.key_move(run, i)]
+        keys += [P.key_token(run, i), P.key_move(run, i), P.key_held_served(run, i)]
     return keys
 
 
@@ -48,6 +48,10 @@ def spoof_for(key: str, run: str, step: int, robots: int, rng: np.random.Generat
         positions = [[int(rng.integers(0, 3)), int(rng.integers(0, 3))] for _ in range(robots)]
         return envelope(run, "world", "step", {"step": step + 1, "positions": positions, "alive": [True] * robots,
                                                "coverage": 0.5, "final": bool(rng.random() < 0.5), "refused": []}, seq)
+    if parts[-2:] == ["world", "sensed"]:
+        obs = [{"robot": i, "step": step, "cell": [1, 1], "window": [0, 3, 0, 3], "obstacles": [True] * 4 + [False] + [True] * 4,
+                "targets": []} for i in range(robots)]
+        return envelope(run, "world", "sensed", {"step": step, "observations": obs}, seq)
     if parts[-2:] == ["world", "done"]:
         return envelope(run, "world", "done", {"result": {"steps": 0}, "ok": False, "reason": "spoofed"}, seq)
     if len(parts) >= 2 and parts[-3] == "robot":
@@ -56,9 +60,9 @@ def spoof_for(key: str, run: str, step: int, robots: int, rng: np.random.Generat
         if kind == "move":
             return envelope(run, f"robot{rid}", "move", {"robot": rid, "step": step, "cell": [0, 0], "path": [[0, 0]],
                                                          "timing": {}}, seq)
-        if kind == "obs":
-            return envelope(run, f"robot{rid}", "obs", {"robot": rid, "step": step, "cell": [1, 1], "window": [0, 3, 0, 3],
-                                                        "obstacles": [True] * 4 + [False] + [True] * 4, "targets": []}, seq)
+        if kind == "served":
+            return envelope(run, f"robot{rid}", "held", {"robot": rid, "step": step, "stage": 1, "age_ms": 0.0,
+                                                         "token": None}, seq)
         if kind == "token":
             return envelope(run, f"robot{(rid + 1) % max(robots, 1)}", "token",
                             {"step": step, "to": rid, "order": [rid], "decided": [], "planned": [[0, 0]],
@@ -121,7 +125,7 @@ class Rogue:
                 self.put(key, kinds[(step * PER_KEY_PER_STEP + n + j) % len(kinds)])
         if step % OVERSIZED_EVERY == 0:
             self.put(keys[int(self.rng.integers(len(keys)))], b"\x93" * (P.MAX_PAYLOAD + 1))
-        for q in (P.key_sense(self.run, 0), P.key_state(self.run), P.key_obs_query(self.run, 0)):
+        for q in (P.key_state(self.run), P.key_moves_query(self.run), P.key_held(self.run, 0)):
             try:
                 self.session.get(q, payload=self.rng.bytes(32), timeout=0.2)
             except zenoh.ZError:

@@ -10,20 +10,34 @@ in their own sessions, so a terminal's Ctrl-C reaches only the supervisor, which
 What survives what: a robot that dies is reported and the swarm goes on without it; a world
 that dies is restarted from its snapshot (up to ``MAX_RESTARTS`` times); a recorder that dies is
 restarted into a new segment (``run.1.mcap``, ``run.2.mcap`` …, read back as one run).
+
+Every wait here is bounded, so a run always ends: it finishes, or fails with one line. No step
+event for :attr:`Supervisor.stall_limit_s` (derived from the deadline and the swarm size) is a
+failure ("no progress since step K for S s"), and so is a swarm that never starts. After SIGTERM
+or Ctrl-C the supervisor is gone within ``SIGNAL_EXIT_S`` whatever its children do (stopped,
+blocked, ignoring SIGTERM): the children are continued, terminated and then killed in parallel,
+the router's close is waited for a bounded time, and a last-resort timer kills what is left and
+exits. The supervisor also accounts for what the swarm costs: each child's CPU time
+(utime + stime from /proc, read from the zombie before it is reaped) and peak RSS (VmHWM, read
+while it runs), see :meth:`Supervisor.resources`.
 """
 
 from __future__ import annotations
 
+import atexit
+import collections
 import json
 import logging
 import os
 import queue
 import secrets
+import selectors
 import shutil
 import signal
 import subprocess
 import sys
 import tempfile
+import threading
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -39,8 +53,18 @@ from swarm.net.transport import Bus, free_port, open_session, parse_endpoint
 
 log = logging.getLogger(__name__)
 
-STOP_GRACE_S = 1.2
+STOP_GRACE_S = 1.2  # SIGTERM, then SIGKILL after this (a normal end)
+SIGNAL_GRACE_S = 0.8  # the same after SIGTERM/Ctrl-C, to keep within SIGNAL_EXIT_S
+SIGNAL_EXIT_S = 2.0  # the supervisor is gone this long after SIGTERM/Ctrl-C, whatever happens
+KILL_WAIT_S = 0.5  # reaping a SIGKILLed child
+CLOSE_WAIT_S = 0.3  # the router's close (zenoh may block on a peer that does not read)
 MAX_RESTARTS = 5
+SAMPLE_S = 1.0  # how often the children's CPU time and peak RSS are read
+STALL_DEADLINES = 10  # no step progress for this many deadlines ...
+STALL_PER_ROBOT_S = 0.25  # ... plus this per robot (a loaded machine's slowest steps) is a failure
+DONE_WAIT_S = 3.0  # the world exited after the final step: its result must come within this
+RELAY_MAX_BYTES = 1 << 20  # the children's stderr waiting for ours; beyond it the oldest is dropped
+RELAY_FLUSH_S = 0.3  # at the end, how long the relay may take to pass on what is left
 
 
 class LaunchError(RuntimeError):
@@ -51,11 +75,215 @@ def new_run_id() -> str:
     return time.strftime("%Y%m%d-%H%M%S") + "-" + secrets.token_hex(3)
 
 
+_CLK_TCK = os.sysconf("SC_CLK_TCK")
+
+
+def proc_cpu_s(pid: int) -> float | None:
+    """utime + stime of process ``pid`` (all its threads) in seconds, from /proc/PID/stat (a
+    zombie still has it); None if it cannot be read."""
+    try:
+        fields = Path(f"/proc/{pid}/stat").read_bytes().rsplit(b")", 1)[1].split()
+        return (int(fields[11]) + int(fields[12])) / _CLK_TCK
+    except (OSError, IndexError, ValueError):
+        return None
+
+
+def proc_hwm_kb(pid: int) -> int | None:
+    """The peak resident set (VmHWM, kB) of process ``pid``; None once it has exited."""
+    try:
+        for line in Path(f"/proc/{pid}/status").read_text().splitlines():
+            if line.startswith("VmHWM:"):
+                return int(line.split()[1])
+    except (OSError, IndexError, ValueError):
+        pass
+    return None
+
+
 @dataclass
 class Child:
     role: str
     proc: subprocess.Popen
     reported: bool = False  # its exit has been handled
+    cpu_s: float = 0.0  # utime + stime, last read (at its exit: the final figure)
+    hwm_kb: int = 0  # peak RSS, last read while it ran
+
+    @property
+    def pid(self) -> int:
+        return self.proc.pid
+
+    def sample(self, rss: bool = True) -> None:
+        """Read its CPU time (and peak RSS) now; nothing once reaped (the PID may be reused)."""
+        if self.proc.returncode is not None:
+            return
+        cpu = proc_cpu_s(self.pid)
+        if cpu is not None:
+            self.cpu_s = max(self.cpu_s, cpu)
+        hwm = proc_hwm_kb(self.pid) if rss else None
+        if hwm is not None:
+            self.hwm_kb = max(self.hwm_kb, hwm)
+
+    def poll(self) -> int | None:
+        """Its exit code, or None while it runs. An exited child's CPU time is read from the
+        zombie before it is reaped."""
+        if self.proc.returncode is None:
+            try:
+                exited = os.waitid(os.P_PID, self.pid, os.WEXITED | os.WNOHANG | os.WNOWAIT)
+            except ChildProcessError:  # reaped behind our back: Popen sorts it out
+                exited = True
+            if exited is None:
+                return None
+            self.sample(rss=False)
+        return self.proc.poll()
+
+    def signal(self, sig: int) -> None:
+        """By PID, only while not reaped (until then the PID is still ours)."""
+        if self.proc.returncode is None:
+            _signal(self.pid, sig)
+
+
+def wait_exit(children: list[Child], timeout: float) -> list[Child]:
+    """Wait (polling, bounded) until the children have exited; those still running."""
+    deadline = time.monotonic() + timeout
+    live = [c for c in children if c.poll() is None]
+    while live and time.monotonic() < deadline:
+        time.sleep(0.01)
+        live = [c for c in live if c.poll() is None]
+    return live
+
+
+class StderrRelay:
+    """The children's stderr, passed on to ours by two threads: one reads every child's pipe as
+    soon as anything is there, so that no child ever blocks on its log; one writes to our stderr
+    (fd 2), which blocks when whoever reads it does not. Then the relay keeps the latest
+    ``RELAY_MAX_BYTES`` and counts what it drops -- the swarm goes on, and the supervisor's own
+    log lines go through the relay too (:meth:`stream`), so that it never blocks on them either.
+    """
+
+    def __init__(self, out_fd: int = 2) -> None:
+        self.out_fd = out_fd
+        self.selector = selectors.DefaultSelector()
+        self.chunks: collections.deque[bytes] = collections.deque()
+        self.size = self.dropped = 0
+        self.cv = threading.Condition()
+        self.pending: list[int] = []  # read ends to register (by the reader thread)
+        self.open = 0  # read ends not at EOF yet
+        self.closing = False
+        self.writing = False  # the writer is in a write (that may block)
+        self.reader = threading.Thread(target=self._read, name="stderr-relay-in", daemon=True)
+        self.writer = threading.Thread(target=self._write, name="stderr-relay-out", daemon=True)
+        self.reader.start()
+        self.writer.start()
+
+    def pipe(self) -> int:
+        """A new pipe's write end, for a child's stderr (close it once the child has it)."""
+        r, w = os.pipe()
+        with self.cv:
+            self.pending.append(r)
+            self.open += 1
+        return w
+
+    def put(self, data: bytes) -> None:
+        with self.cv:
+            self.chunks.append(data)
+            self.size += len(data)
+            while self.size > RELAY_MAX_BYTES and len(self.chunks) > 1:
+                old = self.chunks.popleft()
+                self.size -= len(old)
+                self.dropped += len(old)
+            self.cv.notify_all()
+
+    def _read(self) -> None:
+        while True:
+            with self.cv:
+                pending, self.pending = self.pending, []
+                if self.closing and not self.open:
+                    return
+            for fd in pending:
+                self.selector.register(fd, selectors.EVENT_READ)
+            for key, _ in self.selector.select(timeout=0.05):
+                try:
+                    data = os.read(key.fd, 1 << 16)
+                except OSError:
+                    data = b""
+                if data:
+                    self.put(data)
+                else:  # EOF: the child (and anything it handed the pipe to) is gone
+                    self.selector.unregister(key.fd)
+                    os.close(key.fd)
+                    with self.cv:
+                        self.open -= 1
+                        self.cv.notify_all()
+
+    def _write(self) -> None:
+        while True:
+            with self.cv:
+                while not self.chunks:
+                    if self.closing and not self.open:
+                        return
+                    self.cv.wait(0.05)
+                data = self.chunks.popleft()
+                self.size -= len(data)
+                self.writing = True
+            try:
+                while data:
+                    data = data[os.write(self.out_fd, data):]
+            except OSError:
+                pass
+            with self.cv:
+                self.writing = False
+                self.cv.notify_all()
+
+    def flush(self, timeout: float) -> bool:
+        """Wait (bounded) until what the children wrote so far and what is buffered is out; False
+        when our stderr does not take it (nobody reads it)."""
+        deadline = time.monotonic() + timeout
+        with self.cv:
+            while (self.chunks or self.writing or (self.closing and self.open)) and time.monotonic() < deadline:
+                self.cv.wait(0.02)
+            return not (self.chunks or self.writing)
+
+    def close(self, timeout: float) -> bool:
+        """No more children: pass on what they left (until every pipe's EOF), bounded in time."""
+        with self.cv:
+            self.closing = True
+            self.cv.notify_all()
+        ok = self.flush(timeout)
+        if self.dropped:
+            log.warning("%d bytes of the processes' stderr were dropped: nobody read it", self.dropped)
+        return ok
+
+    def stream(self) -> "_RelayStream":
+        return _RelayStream(self)
+
+
+class _RelayStream:
+    """A text stream into the relay (what the supervisor's log handlers write to meanwhile)."""
+
+    def __init__(self, relay: StderrRelay) -> None:
+        self.relay = relay
+
+    def write(self, text: str) -> int:
+        self.relay.put(text.encode(errors="replace"))
+        return len(text)
+
+    def flush(self) -> None:
+        pass
+
+
+@dataclass
+class Resources:
+    """What a run cost, per role: CPU seconds (whole run; and between the first and the final step
+    event, for the per-step figure) and each robot process's peak RSS."""
+
+    cpu_s: dict[str, float]  # role group (supervisor, world, recorder, robots, rogue) -> CPU s, whole run
+    step_cpu_s: dict[str, float]  # the same between the first and the final step event
+    steps: int  # steps between those two events
+    step_wall_s: float  # the wall time between them
+    robot_hwm_kb: list[int]  # peak RSS of each robot process that was read
+
+    @property
+    def cpu_per_step_s(self) -> float:
+        return sum(self.step_cpu_s.values()) / self.steps if self.steps > 0 else float("nan")
 
 
 @dataclass
@@ -85,14 +313,36 @@ class Supervisor:
     restarts: dict[str, int] = field(default_factory=dict)
     fault_times: dict[str, float] = field(default_factory=dict)  # str(fault) -> when it was injected
     _pending_faults: list[Fault] = field(default_factory=list)
-    _conts: list[tuple[float, int]] = field(default_factory=list)  # (when, pid) to SIGCONT
+    #: no step progress for this long is a failure; None: derived from the deadline and the size
+    stall_s: float | None = None
+    progress_at: float | None = None  # when the step last advanced (None: no step event yet)
+    alive_per_step: dict[int, int] = field(default_factory=dict)  # step -> robots counted in (the chain's hops)
+    _conts: list[tuple[float, Child]] = field(default_factory=list)  # (when, child) to SIGCONT
     _connect: list[str] = field(default_factory=list)
     _workdir: Path | None = None
     _segments: int = 0
+    _sampled_at: float = 0.0
+    _cpu_first: tuple[int, float, dict[str, float]] | None = None  # (step, when, CPU per group) at the first step event
+    _cpu_final: tuple[int, float, dict[str, float]] | None = None  # ... at the final one
+    _self_cpu0: float = 0.0
+    _self_cpu_s: float | None = None  # this process (supervisor + router threads) over the run
+    _world_gone_at: float | None = None  # the world exited after the final step
+    _closer: threading.Thread | None = None
+    _relay: StderrRelay | None = None
+    _outcome: int = 1  # launch's exit code for how run() ended (0, 1 failed, 130 stopped)
 
     def __post_init__(self) -> None:
         if self.deadline_s is None:
             self.deadline_s = self.planner.step_deadline_s
+
+    @property
+    def stall_limit_s(self) -> float:
+        """How long the steps may stand still before the run fails: ``STALL_DEADLINES`` step
+        deadlines (the world goes on without late robots after one), plus ``STALL_PER_ROBOT_S``
+        per robot (on a loaded machine every process waits for a core), or ``stall_s``."""
+        if self.stall_s is not None:
+            return self.stall_s
+        return STALL_DEADLINES * self.deadline_s + STALL_PER_ROBOT_S * self.scenario.robots
 
     @property
     def metadata(self) -> dict[str, str]:
@@ -120,20 +370,26 @@ class Supervisor:
     def spawn(self, role: str, argv: list[str]) -> Child:
         cmd = [sys.executable, "-m", "swarm.cli", *argv]
         env = {**os.environ, P.SECRET_ENV: self.secret.hex()}
-        child = Child(role, subprocess.Popen(cmd, stdin=subprocess.DEVNULL, start_new_session=True, env=env))
+        err = self._relay.pipe() if self._relay is not None else None
+        try:
+            child = Child(role, subprocess.Popen(cmd, stdin=subprocess.DEVNULL, stderr=err, start_new_session=True,
+                                                 env=env))
+        finally:
+            if err is not None:
+                os.close(err)
         self.children.append(child)
         return child
 
     def running(self, role: str) -> Child | None:
         for c in reversed(self.children):
-            if c.role == role and c.proc.poll() is None:
+            if c.role == role and c.poll() is None:
                 return c
         return None
 
     def note(self, text: str) -> None:
         self.events.append(text)
         if self.progress:
-            sys.stderr.write("\n")
+            self.write_err("\n")
         log.warning("%s", text)
 
     def spawn_world(self, resume: bool) -> None:
@@ -159,37 +415,71 @@ class Supervisor:
                                 "--map", self.scenario.grid.source, "--meta", json.dumps(meta)])
         self._segments += 1
 
-    def stop_children(self) -> None:
-        """SIGTERM every child we started, SIGKILL what is left after the grace period.
+    def stop_children(self, grace: float = STOP_GRACE_S) -> None:
+        """SIGTERM every child we started (after a SIGCONT: a stopped process cannot act on it),
+        SIGKILL what is left after ``grace``; in parallel, so that it takes ``grace`` at most
+        (plus the reaping of what was killed) however many children there are.
 
-        The recorder goes last and is first given the chance to finish on its own (it stops
-        after the run's done message), so the file ends with everything the run said.
+        After a finished run the recorder goes last and is first given the chance to finish on its
+        own (it stops after the run's done message), so the file ends with everything the run said;
+        otherwise it is stopped with the others.
         """
-        for _, pid in self._conts:  # a stopped process cannot act on SIGTERM
-            _signal(pid, signal.SIGCONT)
+        self._conts.clear()
         recorder = [c for c in self.children if c.role == "recorder"]
         others = [c for c in self.children if c.role != "recorder"]
-        self._stop(others)
-        if self.final_seen:
-            for c in recorder:
-                try:
-                    c.proc.wait(timeout=STOP_GRACE_S)
-                except subprocess.TimeoutExpired:
-                    pass
-        self._stop(recorder)
+        if self.final_seen and self._outcome == 0:
+            self._stop(others, grace)
+            wait_exit(recorder, grace)
+            self._stop(recorder, grace)
+        else:
+            self._stop(others + recorder, grace)
 
-    def _stop(self, children: list[Child]) -> None:
-        for c in children:
-            if c.proc.poll() is None:
-                _signal(c.proc.pid, signal.SIGTERM)
-        deadline = time.monotonic() + STOP_GRACE_S
-        for c in children:
-            left = max(deadline - time.monotonic(), 0.01)
-            try:
-                c.proc.wait(timeout=left)
-            except subprocess.TimeoutExpired:
-                c.proc.kill()
-                c.proc.wait(timeout=1.0)
+    def _stop(self, children: list[Child], grace: float) -> None:
+        live = [c for c in children if c.poll() is None]
+        for c in live:
+            c.signal(signal.SIGTERM)
+            c.signal(signal.SIGCONT)
+        live = wait_exit(live, grace)
+        for c in live:
+            c.sample(rss=False)
+            c.signal(signal.SIGKILL)
+        for c in wait_exit(live, KILL_WAIT_S):
+            log.warning("%s (pid %d) is still there after SIGKILL", c.role, c.pid)
+
+    def kill_all(self) -> None:
+        """SIGKILL (and SIGCONT) every child not yet reaped, at once: the last resort."""
+        for c in self.children:
+            c.signal(signal.SIGKILL)
+            c.signal(signal.SIGCONT)
+
+    # -- accounting ------------------------------------------------------------------------
+    def sample(self, rss: bool = True) -> None:
+        """Read every running child's CPU time and peak RSS."""
+        self._sampled_at = time.monotonic()
+        for c in self.children:
+            c.sample(rss)
+
+    def cpu_by_group(self) -> dict[str, float]:
+        """CPU seconds so far per role group (the robots summed), this process as "supervisor"."""
+        out = {"supervisor": time.process_time() - self._self_cpu0 if self._self_cpu_s is None else self._self_cpu_s}
+        for c in self.children:
+            group = "robots" if P.robot_of_role(c.role) is not None else c.role
+            out[group] = out.get(group, 0.0) + c.cpu_s
+        return out
+
+    def resources(self) -> Resources:
+        """CPU per role group over the whole run and between the first and the final step event
+        (the robots, world, recorder and rogue from /proc, the supervisor with its router threads
+        from its own process time); peak RSS of each robot process."""
+        total = self.cpu_by_group()
+        first, final = self._cpu_first, self._cpu_final
+        if first is None or final is None:
+            steps, wall, per = 0, float("nan"), {k: float("nan") for k in total}
+        else:
+            steps, wall = final[0] - first[0], final[1] - first[1]
+            per = {k: final[2].get(k, 0.0) - first[2].get(k, 0.0) for k in final[2]}
+        hwm = [c.hwm_kb for c in self.children if P.robot_of_role(c.role) is not None and c.hwm_kb > 0]
+        return Resources(total, per, steps, wall, hwm)
 
     # -- faults ----------------------------------------------------------------------------
     def inject(self, fault: Fault) -> None:
@@ -202,26 +492,34 @@ class Supervisor:
             self.note(f"fault {fault}: no running {fault.target} to act on")
             return
         if fault.action == "stop":
-            _signal(child.proc.pid, signal.SIGSTOP)
-            self._conts.append((time.monotonic() + fault.duration_s, child.proc.pid))
+            child.signal(signal.SIGSTOP)
+            self._conts.append((time.monotonic() + fault.duration_s, child))
             return
         child.reported = fault.action == "restart"  # a restart is not a death to report
-        child.proc.kill()
-        child.proc.wait(timeout=5)
+        child.sample()
+        child.signal(signal.SIGKILL)
+        if wait_exit([child], 5.0):
+            log.warning("fault %s: %s (pid %d) is still there after SIGKILL", fault, child.role, child.pid)
         if fault.action == "restart" and fault.robot is not None:
             self.spawn(fault.target, self.robot_argv(fault.robot))
 
     def tick(self) -> None:
         """Due SIGCONTs, and children that exited: deaths reported, world and recorder restarted."""
         now = time.monotonic()
-        for when, pid in [c for c in self._conts if c[0] <= now]:
-            _signal(pid, signal.SIGCONT)
-            self._conts.remove((when, pid))
+        for when, child in [c for c in self._conts if c[0] <= now]:
+            child.signal(signal.SIGCONT)
+            self._conts.remove((when, child))
+        if now - self._sampled_at >= SAMPLE_S:
+            self.sample()
         for c in self.children:
-            code = c.proc.poll()
-            if code is None or c.reported:
+            if c.reported:
+                continue
+            code = c.poll()
+            if code is None:
                 continue
             c.reported = True
+            if self.final_seen and c.role == "world":
+                self._world_gone_at = now
             if self.final_seen or (code == 0 and c.role != "world"):
                 continue
             if c.role == "world":
@@ -240,15 +538,24 @@ class Supervisor:
 
     # -- the run ---------------------------------------------------------------------------
     def run(self) -> RunResult:
-        listen, local = self.endpoint()
-        router = open_session("router", listen=[listen])
-        bus = Bus(router, self.run_id, "supervisor", P.Limits(self.scenario.grid.obstacles.shape,
-                                                               self.scenario.robots, self.scenario.steps),
-                  secret=self.secret)
+        """The whole run: every process started, watched and stopped; the result, or LaunchError
+        (KeyboardInterrupt / Terminated pass through once everything is stopped)."""
+        self._self_cpu0 = time.process_time()
         self._workdir = Path(tempfile.mkdtemp(prefix=f"binswarm-{self.run_id}-"))
         self._pending_faults = sorted([f for f in self.faults if f.action not in ("drop", "delay")],
                                       key=lambda f: f.step)
+        _ACTIVE.append(self)
+        bus: Bus | None = None
+        grace = STOP_GRACE_S
+        sys.stderr.flush()
+        self._relay = StderrRelay()
+        handlers = _redirect_log_handlers(self._relay.stream())
         try:
+            listen, local = self.endpoint()
+            router = open_session("router", listen=[listen])
+            bus = Bus(router, self.run_id, "supervisor", P.Limits(self.scenario.grid.obstacles.shape,
+                                                                   self.scenario.robots, self.scenario.steps),
+                      secret=self.secret)
             bus.watch_liveliness(P.key_alive_all(self.run_id))
             bus.subscribe(P.key_step(self.run_id), P.StepMsg)
             bus.subscribe(P.key_done(self.run_id), P.DoneMsg)
@@ -268,20 +575,60 @@ class Supervisor:
             else:
                 for k in range(self.scenario.robots):
                     self.spawn(P.role_of_robot(k), self.robot_argv(k))
-            return self.watch(bus)
+            result = self.watch(bus)
+            self._outcome = 0
+            return result
+        except (KeyboardInterrupt, Terminated):
+            self._outcome, grace = 130, SIGNAL_GRACE_S
+            raise
         finally:
-            if self.progress:
-                sys.stderr.write("\n")
-            self.stop_children()
-            bus.close()
-            shutil.rmtree(self._workdir, ignore_errors=True)
+            with _shielded() as deferred:
+                try:
+                    if self.progress:
+                        self.write_err("\n")
+                    self.sample()  # the last peak RSS of what still runs
+                    self.stop_children(grace)
+                    self._self_cpu_s = time.process_time() - self._self_cpu0
+                    if bus is not None:
+                        self.close_bus(bus)
+                    shutil.rmtree(self._workdir, ignore_errors=True)
+                finally:
+                    _ACTIVE.remove(self)
+                    self.close_relay(handlers)
+            if deferred and self._outcome != 130:  # a signal came while we were stopping
+                _raise_for(deferred[0])
+
+    def close_relay(self, handlers: list[tuple[logging.StreamHandler, object]]) -> None:
+        """Pass on what the children left on stderr (bounded), then log to stderr directly again.
+        If our stderr takes nothing (whoever reads it does not), `swarm launch` would block on its
+        last line of a failed run: it is then given a second and ended with the run's exit code (a
+        finished run writes its result and its plot, and nothing more to stderr)."""
+        relay, self._relay = self._relay, None
+        if relay is None:
+            return
+        flushed = relay.close(RELAY_FLUSH_S)
+        for h, stream in handlers:
+            h.setStream(stream)
+        if not flushed and _INSTALLED and self._outcome != 0:
+            _exit_later(1.0, lambda: self._outcome)
+
+    def close_bus(self, bus: Bus) -> None:
+        """Close the router's session, waiting ``CLOSE_WAIT_S`` at most: zenoh's close can block
+        for as long as a peer does not read (stopped, or its socket full)."""
+        self._closer = threading.Thread(target=bus.close, name="router-close", daemon=True)
+        self._closer.start()
+        self._closer.join(CLOSE_WAIT_S)
+        if self._closer.is_alive():
+            log.warning("the router's session did not close within %.1f s; exiting without waiting for it",
+                        CLOSE_WAIT_S)
+            _STUCK.append(self)
 
     def wait_for(self, bus: Bus, role: str) -> None:
         """Until ``role``'s token is up (the recorder then hears everything from step 0 on)."""
         deadline = time.monotonic() + self.join_timeout_s
         while role not in self.alive:
             self.tick()
-            if time.monotonic() > deadline or (self.children and self.children[-1].proc.poll() not in (None, 0)):
+            if time.monotonic() > deadline or (self.children and self.children[-1].poll() not in (None, 0)):
                 raise LaunchError(f"the {role} did not start")
             try:
                 self.handle(bus.inbox.get(timeout=0.1))
@@ -301,8 +648,17 @@ class Supervisor:
             return None
         msg = item.env.msg
         if isinstance(msg, P.StepMsg):
+            if self.progress_at is None or msg.step > self.step or (msg.final and not self.final_seen):
+                self.progress_at = time.monotonic()
             self.step, self.coverage = msg.step, msg.coverage
             self.final_seen = msg.final
+            self.alive_per_step[msg.step] = sum(msg.alive)
+            if self._cpu_first is None or msg.final:
+                self.sample(rss=msg.final)  # the robots exit on the final event: their last peak RSS
+                snap = (msg.step, time.monotonic(), self.cpu_by_group())
+                self._cpu_first = self._cpu_first or snap
+                if msg.final:
+                    self._cpu_final = snap
             while self._pending_faults and self._pending_faults[0].step <= msg.step and not msg.final:
                 self.inject(self._pending_faults.pop(0))
             self.show()
@@ -317,6 +673,7 @@ class Supervisor:
     def watch(self, bus: Bus) -> RunResult:
         while True:
             self.tick()
+            self.check_progress()
             try:
                 item = bus.inbox.get(timeout=0.05)
             except queue.Empty:
@@ -325,12 +682,38 @@ class Supervisor:
             if result is not None:
                 return result
 
+    def check_progress(self) -> None:
+        """LaunchError when the run stands still: no first step event within the join timeout
+        plus the stall limit, no new step for the stall limit, or no result after the world
+        ended."""
+        now = time.monotonic()
+        limit = self.stall_limit_s
+        robots = len([a for a in self.alive if P.robot_of_role(a) is not None])
+        up = f"robots up {robots}/{self.scenario.robots}"
+        if self.progress_at is None:
+            if now - self.started_at > self.join_timeout_s + limit:
+                raise LaunchError(f"no step event within {now - self.started_at:.0f} s of the launch ({up}, "
+                                  f"world {'up' if 'world' in self.alive else 'not up'})")
+        elif self._world_gone_at is not None and now - self._world_gone_at > DONE_WAIT_S:
+            raise LaunchError(f"the world exited after the final step ({self.step}) without publishing the result")
+        elif now - self.progress_at > limit:
+            what = "the final step's result" if self.final_seen else "progress"
+            raise LaunchError(f"no {what} since step {self.step} for {now - self.progress_at:.0f} s "
+                              f"(limit {limit:.0f} s; {up})")
+
     def show(self) -> None:
         if self.progress:
             total = self.scenario.steps
             robots = len([a for a in self.alive if a.startswith("robot")])
-            sys.stderr.write(f"\r{self.run_id}: step {self.step}/{total}  coverage {100 * self.coverage:5.1f} %  "
-                             f"robots up {robots}/{self.scenario.robots}  ")
+            self.write_err(f"\r{self.run_id}: step {self.step}/{total}  coverage {100 * self.coverage:5.1f} %  "
+                           f"robots up {robots}/{self.scenario.robots}  ")
+
+    def write_err(self, text: str) -> None:
+        """To stderr, through the relay while there is one (so that it cannot block us)."""
+        if self._relay is not None:
+            self._relay.put(text.encode())
+        else:
+            sys.stderr.write(text)
             sys.stderr.flush()
 
 
@@ -352,12 +735,109 @@ class Terminated(Exception):
     pass
 
 
-def install_signal_handlers() -> None:
-    """SIGTERM behaves like Ctrl-C: unwind, stop the children, exit."""
-    def handler(signum, frame):  # noqa: ARG001
-        raise Terminated(signal.Signals(signum).name)
+_ACTIVE: list[Supervisor] = []  # supervisors whose run() is under way (the last-resort timer ends their children)
+_STUCK: list[Supervisor] = []  # ... whose router did not close in time (see _exit_if_stuck)
+_DEFERRED: list[int] | None = None  # while a supervisor stops its children: the signals that came meanwhile
+_HARD_EXIT = threading.Event()
+_INSTALLED: list[bool] = []  # install_signal_handlers() was called (the `swarm launch` process)
 
-    signal.signal(signal.SIGTERM, handler)
+
+def _raise_for(signum: int) -> None:
+    if signum == signal.SIGINT:
+        raise KeyboardInterrupt("SIGINT")
+    raise Terminated(signal.Signals(signum).name)
+
+
+def _on_signal(signum, frame) -> None:  # noqa: ARG001
+    """SIGTERM and SIGINT: unwind (Terminated, KeyboardInterrupt); in `swarm launch`, with a
+    last-resort timer."""
+    if _INSTALLED:
+        _arm_hard_exit(signal.Signals(signum).name)
+    if _DEFERRED is not None:  # the children are being stopped: let that finish
+        _DEFERRED.append(signum)
+        return
+    _raise_for(signum)
+
+
+def _arm_hard_exit(name: str) -> None:
+    """After ``SIGNAL_EXIT_S`` (less a margin), kill every child still there and exit with 130,
+    whatever the main thread is doing (blocked in zenoh, at interpreter shutdown, ...)."""
+    if _HARD_EXIT.is_set():
+        return
+    _HARD_EXIT.set()
+
+    def fire() -> None:
+        time.sleep(SIGNAL_EXIT_S - 0.3)
+        for sup in list(_ACTIVE):
+            sup.kill_all()
+        # one line if stderr takes it at once (nobody may be reading it: never wait for that)
+        note = threading.Thread(target=os.write, args=(2, f"swarm launch: stopped ({name}); forced exit\n".encode()),
+                                daemon=True)
+        note.start()
+        note.join(0.1)
+        os._exit(130)
+
+    threading.Thread(target=fire, name="hard-exit", daemon=True).start()
+
+
+def _redirect_log_handlers(stream) -> list[tuple[logging.StreamHandler, object]]:
+    """Point the root logger's stderr handlers at ``stream``; (handler, its stream) to restore."""
+    out = []
+    for h in logging.getLogger().handlers:
+        if type(h) is logging.StreamHandler and h.stream in (sys.stderr, sys.__stderr__):
+            out.append((h, h.setStream(stream)))
+    return out
+
+
+def _exit_later(delay: float, code) -> None:
+    """``os._exit(code())`` after ``delay`` unless the process has ended by then (a daemon thread)."""
+    def fire() -> None:
+        time.sleep(delay)
+        os._exit(code())
+
+    threading.Thread(target=fire, name="exit-later", daemon=True).start()
+
+
+class _shielded:
+    """While a supervisor stops its children a signal must not cut that short: in the main
+    thread, SIGINT and SIGTERM are only noted (the list it yields) until the block ends."""
+
+    def __enter__(self) -> list[int]:
+        global _DEFERRED
+        self.outer = _DEFERRED is not None
+        self.saved: dict[int, object] = {}
+        if not self.outer:
+            _DEFERRED = []
+            if threading.current_thread() is threading.main_thread():
+                for sig in (signal.SIGINT, signal.SIGTERM):
+                    self.saved[sig] = signal.signal(sig, _on_signal)
+        return _DEFERRED
+
+    def __exit__(self, *exc) -> None:
+        global _DEFERRED
+        if not self.outer:
+            for sig, handler in self.saved.items():
+                signal.signal(sig, handler)
+            _DEFERRED = None
+
+
+def install_signal_handlers() -> None:
+    """SIGTERM behaves like Ctrl-C: unwind, stop the children, exit; either one arms a timer that
+    ends everything ``SIGNAL_EXIT_S`` later if that has not happened by then."""
+    _INSTALLED.append(True)
+    signal.signal(signal.SIGTERM, _on_signal)
+    signal.signal(signal.SIGINT, _on_signal)
+
+
+@atexit.register
+def _exit_if_stuck() -> None:
+    """A router session that did not close would end the interpreter badly (a zenoh thread
+    waking up during finalisation aborts it): wait a little more, then exit with the run's code."""
+    for sup in _STUCK:
+        if sup._closer is not None:
+            sup._closer.join(CLOSE_WAIT_S)
+            if sup._closer.is_alive() and _INSTALLED:  # only `swarm launch`'s own process
+                os._exit(sup._outcome)
 
 
 def write_result(result: RunResult, path: str | os.PathLike) -> None:

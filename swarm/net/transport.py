@@ -133,6 +133,20 @@ class Bus:
         self._handles: list[Any] = []
         self._publishers: dict[str, Any] = {}
         self._closed = False
+        # what this process received (samples, liveliness changes, query replies), valid or not
+        self.rx_bytes = 0
+        self.rx_msgs = 0
+        self._rx_lock = threading.Lock()
+
+    def _received(self, nbytes: int) -> None:
+        with self._rx_lock:
+            self.rx_bytes += nbytes
+            self.rx_msgs += 1
+
+    def received(self) -> tuple[int, int]:
+        """(bytes, messages) received so far."""
+        with self._rx_lock:
+            return self.rx_bytes, self.rx_msgs
 
     def publish(self, key: str, msg: Any) -> bytes:
         payload = self.encoder.encode(msg)
@@ -157,6 +171,7 @@ class Bus:
         def callback(sample: zenoh.Sample) -> None:
             k = str(sample.key_expr)
             payload = sample.payload.to_bytes()
+            self._received(len(payload))
             try:
                 env = protocol.decode(payload, self.run, k, self.limits, expect, self.secret)
             except ProtocolError as e:
@@ -170,6 +185,7 @@ class Bus:
         sink = on or self.inbox.put
 
         def callback(sample: zenoh.Sample) -> None:
+            self._received(0)
             sink(Inbound(str(sample.key_expr), None, sample.kind == zenoh.SampleKind.PUT, time.time_ns()))
 
         self._handles.append(self.session.liveliness().declare_subscriber(key, callback, history=True))
@@ -179,6 +195,15 @@ class Bus:
 
     def serve(self, key: str, handler: Callable[[zenoh.Query], None]) -> None:
         self._handles.append(self.session.declare_queryable(key, handler))
+
+    def request(self, query: zenoh.Query, expect: type = protocol.SenseRequest) -> Envelope | None:
+        """A query's payload, validated (None, and dropped, when it is not a valid ``expect``)."""
+        payload = query.payload.to_bytes() if query.payload is not None else b""
+        try:
+            return protocol.decode(payload, self.run, None, self.limits, expect, self.secret)
+        except ProtocolError as e:
+            self.drops.drop(str(query.key_expr), payload, e)
+            return None
 
     def reply(self, query: zenoh.Query, msg: Any) -> None:
         try:
@@ -193,6 +218,7 @@ class Bus:
             if rep.ok is None:
                 continue
             data = rep.ok.payload.to_bytes()
+            self._received(len(data))
             try:
                 return protocol.decode(data, self.run, str(rep.ok.key_expr), self.limits, expect, self.secret)
             except ProtocolError as e:

@@ -1,8 +1,9 @@
 """`swarm world`: the world process owns the ground truth and drives the steps.
 
-It serves the run config, sensing, missed observations and the shared state; collects the moves
-of the robots that are present; arbitrates (world.model.World); and publishes the next step
-event. At the end it publishes the run result. It never decides anything for a robot.
+It serves the run config, the shared state and the moves of the current step so far; senses for
+every robot and publishes all the observations of a step in one message; collects the moves of
+the robots that are present; arbitrates (world.model.World); and publishes the next step event.
+At the end it publishes the run result. It never decides anything for a robot.
 
 Faults. A robot is *present* while its liveliness token is up. One that disappears (killed,
 frozen past its lease) is counted out from the next step: its body keeps its cell, its path
@@ -67,8 +68,9 @@ class WorldProcess:
         self.observations: dict[int, P.ObservationMsg] = {}
         self.state_msg: P.StateMsg | None = None
         self._lock = threading.Lock()  # queries arrive on zenoh threads
-        self._served: set[tuple[int, int]] = set()  # (step, robot; -1: the state) of replies served on request
-        self._to_serve: list[tuple[str, P.ObservationMsg | P.StateMsg]] = []  # ... not yet published (key, message)
+        self.moves: dict[int, P.MoveMsg] = {}  # the current step's moves so far (the moves queryable reads it)
+        self._served: set[tuple[int, int]] = set()  # (step, robot: its move; -1: the state) of replies served
+        self._to_serve: list[tuple[str, P.MoveMsg | P.StateMsg]] = []  # ... not yet published (key, message)
         self.present: set[int] = set()  # robots whose liveliness token is up
         self.roles: set[str] = set()
         self.belief = Belief.empty(self.shape, config.bin)
@@ -81,47 +83,26 @@ class WorldProcess:
     def on_config(self, query: zenoh.Query) -> None:
         self.bus.reply(query, self.config_msg)
 
-    def request(self, query: zenoh.Query) -> P.Envelope | None:
-        payload = query.payload.to_bytes() if query.payload is not None else b""
-        try:
-            return P.decode(payload, self.bus.run, None, self.bus.limits, P.SenseRequest, self.bus.secret)
-        except P.ProtocolError as e:
-            self.bus.drops.drop(str(query.key_expr), payload, e)
-            return None
-
-    def on_sense(self, query: zenoh.Query) -> None:
-        """A robot's own window (only its own: the sender must be that robot)."""
-        env = self.request(query)
-        if env is None:
+    def on_moves(self, query: zenoh.Query) -> None:
+        """A robot that goes around others in the decision chain fetches the moves they made. A
+        reply is not a published sample (a recorder never sees it), so each move in it is also
+        published, once."""
+        env = self.bus.request(query)
+        if env is None or P.robot_of_role(env.sender) is None:
             return
-        req = env.msg
-        if str(query.key_expr) != P.key_sense(self.bus.run, req.robot) or env.sender != P.role_of_robot(req.robot):
-            self.bus.drops.drop(str(query.key_expr), b"", P.ProtocolError("sense query for another robot"))
-            return
-        self.reply_obs(query, req.robot)
+        step = env.msg.step
+        with self._lock:
+            moves = sorted((m for m in self.moves.values() if m.step == step), key=lambda m: m.robot)
+        self.bus.reply(query, P.MovesMsg(step, moves))
+        for m in moves:
+            self.serve_once((m.step, m.robot), P.key_move_served(self.bus.run, m.robot), m)
 
-    def on_obs(self, query: zenoh.Query) -> None:
-        """Any robot may fetch a peer's observation of the current step that it missed. A reply
-        is not a published sample (a recorder never sees it), so it is also published, once."""
-        env = self.request(query)
-        if env is not None and P.robot_of_role(env.sender) is not None:
-            obs = self.reply_obs(query, env.msg.robot)
-            if obs is not None:
-                self.serve_once((obs.step, obs.robot), P.key_obs_served(self.bus.run, obs.robot), obs)
-
-    def serve_once(self, what: tuple[int, int], key: str, msg: P.ObservationMsg | P.StateMsg) -> None:
+    def serve_once(self, what: tuple[int, int], key: str, msg: P.MoveMsg | P.StateMsg) -> None:
         """Queue a served reply for publishing, the first time it is served (zenoh threads)."""
         with self._lock:
             if what not in self._served:
                 self._served.add(what)
                 self._to_serve.append((key, msg))
-
-    def reply_obs(self, query: zenoh.Query, robot: int) -> P.ObservationMsg | None:
-        with self._lock:
-            obs = self.observations.get(robot)
-        if obs is not None:
-            self.bus.reply(query, obs)
-        return obs
 
     def publish_served(self) -> None:
         """Publish the replies served since the last call (main thread: the bus's encoder is not
@@ -132,7 +113,7 @@ class WorldProcess:
             self.bus.publish(key, msg)
 
     def on_state(self, query: zenoh.Query) -> None:
-        env = self.request(query)
+        env = self.bus.request(query)
         if env is None or P.robot_of_role(env.sender) is None:
             return
         with self._lock:
@@ -159,7 +140,7 @@ class WorldProcess:
         state = P.StateMsg(self.step, P.pack_bool_grid(self.belief.searched), P.pack_bool_grid(self.belief.obstacle),
                            P.pack_float_grid(self.belief.Q), self.headings())
         with self._lock:
-            self.observations, self.state_msg = obs, state
+            self.observations, self.state_msg, self.moves = obs, state, {}
             # a reply is served for the step it was read at, at most a step late: older marks go
             self._served = {w for w in self._served if w[0] >= self.step - 1}
 
@@ -175,6 +156,11 @@ class WorldProcess:
         return out
 
     def publish_step(self, final: bool, refused: list[tuple[int, str]]) -> None:
+        """Every robot's observation of the step (just before: a robot that has the event has
+        them too, the session keeps the order), then the step event."""
+        if not final:
+            self.bus.publish(P.key_sensed(self.bus.run),
+                             P.SensedMsg(self.step, [self.observations[i] for i in sorted(self.observations)]))
         self.bus.publish(P.key_step(self.bus.run), P.StepMsg(
             self.step, [(int(r), int(c)) for r, c in self.world.positions], [bool(a) for a in self.world.alive],
             self.coverage[-1], final, refused))
@@ -220,7 +206,7 @@ class WorldProcess:
 
     def collect_moves(self) -> dict[int, P.MoveMsg]:
         """Moves of the robots counted in this step, until all are in or the deadline passes."""
-        moves: dict[int, P.MoveMsg] = {}
+        moves = self.moves  # shared with the moves queryable: written under the lock
         counted = {i for i in range(self.n) if self.world.alive[i]}
         deadline = time.monotonic() + self.deadline_s
         while not counted & self.present <= set(moves):
@@ -231,7 +217,8 @@ class WorldProcess:
                 break
             m = self.drain(min(left, 0.05))
             if m is not None and m.step == self.step and m.robot in counted:
-                moves[m.robot] = m
+                with self._lock:
+                    moves[m.robot] = m
         return {i: m for i, m in moves.items() if i in self.present}
 
     def result(self) -> RunResult:
@@ -284,8 +271,7 @@ class WorldProcess:
         self.bus.watch_liveliness(P.key_alive_all(run))
         self.bus.subscribe(P.key_move(run), P.MoveMsg)
         self.bus.serve(P.key_config(run), self.on_config)
-        self.bus.serve(P.key_sense(run, "*"), self.on_sense)
-        self.bus.serve(P.key_obs_query(run), self.on_obs)
+        self.bus.serve(P.key_moves_query(run), self.on_moves)
         self.bus.serve(P.key_state(run), self.on_state)
         self.bus.declare_alive("world")
         resumed = resume and self.load()
@@ -330,6 +316,8 @@ class WorldProcess:
 def step_timing(moves: dict[int, P.MoveMsg], t_step: float, t_moves: float, t_end: float) -> dict[str, float]:
     """One step's latency split: the slowest robot per phase, the chain, the world's move."""
     out = {k: max((m.timing.get(k, 0.0) for m in moves.values()), default=0.0) for k in P.MoveMsg.TIMING_KEYS}
+    for k in P.RX:  # and what the robots received in the step, on average
+        out[f"{k}_mean"] = float(np.mean([m.timing.get(k, 0.0) for m in moves.values()])) if moves else 0.0
     out["step_ms"] = (t_end - t_step) * 1e3
     out["move_ms"] = (t_end - t_moves) * 1e3
     # The decision chain: from the first decision to the last move, i.e. what remains.

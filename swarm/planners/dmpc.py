@@ -19,7 +19,6 @@ class DmpcPlanner(Planner):
 
     def decide(self, ctx: DecisionContext, token: Token, legal: np.ndarray) -> Decision:
         belief = ctx.belief
-        nobody = np.zeros(belief.shape, bool)
-        p = plan(belief.Q, belief.obstacle, nobody, ctx.cell, ctx.heading, legal,
+        p = plan(belief.Q, belief.obstacle, None, ctx.cell, ctx.heading, legal,
                  self.config.dmpc, lambda: ctx.rng(Purpose.TIE))
         return Decision(p.heading, p.path)

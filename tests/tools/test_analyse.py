@@ -6,6 +6,7 @@ from pathlib import Path
 
 import msgpack
 import pytest
+from mcap.reader import make_reader
 from mcap.writer import CompressionType, Writer
 
 from swarm.net import protocol as P
@@ -87,16 +88,16 @@ def test_every_sender_is_complete(analysed):
 def test_message_counts(analysed):
     doc, _ = analysed
     kinds = doc["message_kinds"]
-    assert kinds["move"] == 4 * 30 and kinds["obs"] == 4 * 30 and kinds["step"] == 31 and kinds["done"] == 1
+    assert kinds["move"] == 4 * 30 and kinds["sensed"] == 30 and kinds["step"] == 31 and kinds["done"] == 1
     msgs = doc["messages"]
     run = doc["run"]
     for i in range(4):
-        assert msgs[P.key_move(run, i)]["count"] == 30 and msgs[P.key_obs(run, i)]["count"] == 30
-    assert msgs[P.key_step(run)]["count"] == 31
+        assert msgs[P.key_move(run, i)]["count"] == 30 and P.key_obs(run, i) not in msgs
+    assert msgs[P.key_step(run)]["count"] == 31 and msgs[P.key_sensed(run)]["count"] == 30
     assert all(m["bytes"] > 0 and m["invalid"] == 0 for m in msgs.values())
     totals = doc["message_totals"]
     assert totals["count"] == sum(kinds.values()) and totals["invalid"] == 0
-    assert doc["senders"]["world"]["count"] == 32  # 31 steps + done
+    assert doc["senders"]["world"]["count"] == 62  # 31 steps, 30 observation digests, done
 
 
 def test_timing(analysed):
@@ -134,11 +135,18 @@ def test_default_heatmap_steps(recorded_run, tmp_path):
     assert analyse.default_at(a.steps) == [10, 30]
 
 
+def torn_in_last_chunk(src: Path, dst: Path) -> Path:
+    """A copy of the recording ``src`` cut in the middle of its last chunk (a recorder killed
+    while it wrote it; it closes a chunk every 0.5 s or 200 messages)."""
+    with open(src, "rb") as f:
+        last = max(make_reader(f).get_summary().chunk_indexes, key=lambda c: c.chunk_start_offset)
+    dst.write_bytes(src.read_bytes()[: last.chunk_start_offset + last.chunk_length // 2])
+    return dst
+
+
 def test_truncated_copy_gives_a_prefix(recorded_run, tmp_path):
     path, result = recorded_run
-    data = path.read_bytes()
-    cut = tmp_path / "cut.mcap"
-    cut.write_bytes(data[: int(0.6 * len(data))])
+    cut = torn_in_last_chunk(path, tmp_path / "cut.mcap")
     # the same, from a copy in small chunks, cut at several points (a killed recorder that flushed often)
     small = rewrite(path, tmp_path / "small.mcap", chunk_size=8 << 10)
     cuts = [cut]
@@ -164,7 +172,7 @@ def test_truncated_copy_gives_a_prefix(recorded_run, tmp_path):
 def test_a_dropped_message_is_one_gap(recorded_run, tmp_path, capsys):
     path, result = recorded_run
     rec = read_recording(path)
-    key = P.key_obs(rec.run, 2)
+    key = P.key_move(rec.run, 2)
     idx = next(i for i, r in enumerate(rec.records) if r.topic == key and envelope(r)["body"]["step"] == 10)
     dropped_seq = envelope(rec.records[idx])["seq"]
     gap = rewrite(path, tmp_path / "gap.mcap", keep=lambda i, r: i != idx)

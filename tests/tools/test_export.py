@@ -20,6 +20,7 @@ from swarm.planners.config import config_from_dict
 from swarm.planners.binswarm import RoutePlan
 from swarm.sim import bin_snapshots_from_paths
 from tests.conftest import Swarm
+from tests.tools.test_analyse import torn_in_last_chunk
 from tools import export as X
 from tools.recording import Logged, RunIndex, StepIndex, read_recording
 
@@ -458,13 +459,11 @@ def test_plans_read_from_tokens_and_their_cells():
 
 def test_a_truncated_recording_exports(recorded_run, tmp_path):
     src, doc = recorded_run
-    cut = tmp_path / "cut.mcap"
-    data = src.read_bytes()
-    cut.write_bytes(data[: int(len(data) * 0.6)])
+    cut = torn_in_last_chunk(src, tmp_path / "cut.mcap")
     rec = read_recording(cut)
     assert rec.truncated
     assert any(isinstance(e.msg, P.StepMsg) for _, e in rec.envelopes()), \
-        "the first 60 % of the recording holds no closed chunk with a step: did the recorder's chunking change?"
+        "the recording up to its last chunk holds no step: did the recorder's chunking change?"
     out = tmp_path / "cut-foxglove.mcap"
     summary = X.export_foxglove(cut, out)
     assert summary.truncated and 1 <= summary.steps <= doc["steps"] + 1

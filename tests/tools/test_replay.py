@@ -14,6 +14,7 @@ from swarm.cli import main
 from swarm.net import protocol as P
 from swarm.net.recorder import McapSink, Sample
 from swarm.net.transport import free_port, open_session
+from tests.tools.test_analyse import torn_in_last_chunk
 from tools.recording import read_recording
 from tools.replay import load, verify
 
@@ -123,9 +124,7 @@ def test_replay_republishes_on_a_fresh_bus(recorded_run, tmp_path):
 
 def test_truncated_and_recovered(recorded_run, tmp_path, capsys):
     path, _ = recorded_run
-    data = path.read_bytes()
-    cut = tmp_path / "cut.mcap"
-    cut.write_bytes(data[: int(len(data) * 0.6)])
+    cut = torn_in_last_chunk(path, tmp_path / "cut.mcap")
     partial = read_recording(cut)
     assert partial.truncated and 0 < len(partial.records) < len(read_recording(path).records)
     assert main(["replay", str(cut), "--verify"]) == 0

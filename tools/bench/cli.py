@@ -94,6 +94,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
            help=f"swarm sizes (default {o.DEFAULT_SWARM_SIZES})")
     option(w, "--swarm-steps", modes=(SWARM,), type=int, default=o.DEFAULT_SWARM_STEPS, metavar="K",
            help=f"steps per swarm run (default {o.DEFAULT_SWARM_STEPS})")
+    option(w, "--swarm-deadline", modes=(SWARM,), type=float, default=None, metavar="S",
+           help="per-step deadline of the swarm runs (default: the planner's, as `swarm launch`)")
     option(w, "--swarm-record", modes=(SWARM,), flag=True,
            help="also run every size with the recorder on and report the recording's cost")
     option(w, "--swarm-map", modes=(SWARM, FAULTS), default=o.DEFAULT_SWARM_MAP, metavar="MAP",

@@ -5,6 +5,14 @@ For each swarm size a real `swarm launch` runs (router, world, one process per r
 (the query), exchange (waiting for everyone's observations + the BIN update), the decision
 chain (token hops and planning down the order), and move (the world's arbitration and the next
 step event). Start-up is the time from launch until every robot's liveliness token is seen.
+
+What scale costs, per size: the CPU time of the whole process tree per step (supervisor with its
+router threads, world, recorder, robots: the supervisor reads each child's utime + stime from
+/proc, between the first and the final step event), each robot's peak RSS (VmHWM, max and median),
+the decision chain's hops per step (it is one chain through every robot counted in: its length is
+the robots alive) and the chain's ms per hop, and the bytes and messages a robot receives per step
+when the robots report them (``rx_bytes``/``rx_msgs`` in the step timing; "—" otherwise). A size
+whose run fails is a row with its one-line reason; the next size still runs.
 """
 
 from __future__ import annotations
@@ -20,7 +28,7 @@ from pathlib import Path
 import numpy as np
 
 from swarm.core.result import RunResult
-from swarm.net.supervisor import Supervisor, new_run_id
+from swarm.net.supervisor import LaunchError, Supervisor, new_run_id
 from swarm.planners import PlannerConfig
 from swarm.sim import simulate
 from tools.bench.options import (DEFAULT_SWARM_MAP, BenchError, int_list, planner_config, require_distributed,
@@ -30,6 +38,9 @@ from world.scenario import build_scenario
 log = logging.getLogger(__name__)
 
 PHASES = ("sense", "exchange", "chain_ms", "move_ms", "step_ms")
+RX_KEYS = ("rx_bytes", "rx_msgs")  # per robot and step, in the step timing when the robots count them
+CPU_GROUPS = ("supervisor", "world", "recorder", "robots")
+NAN = float("nan")
 
 
 @dataclass
@@ -42,6 +53,18 @@ class SwarmRow:
     sim_step_ms: float
     identical: bool
     recorded_step_ms: float | None = None  # median step with the recorder on
+    map: str = ""
+    deadline_s: float = NAN
+    cpu_ms_per_step: float = NAN  # the whole process tree, between the first and the final step event
+    cpu_split_ms: dict[str, float] | None = None  # the same per role group (supervisor = + the router)
+    cpu_total_s: float = NAN  # the whole run, start-up and shutdown included
+    wall_ms_per_step: float = NAN  # wall time per step between the first and the final step event (a mean)
+    rx: dict[str, float] | None = None  # median over steps of RX_KEYS, when the timing has them
+    rss_max_mb: float = NAN  # robots' peak RSS (VmHWM): the largest ...
+    rss_median_mb: float = NAN  # ... and the median
+    hops: float = NAN  # decision-chain hops per step (median): robots counted in
+    chain_ms_per_hop: float = NAN
+    failed: str | None = None  # the run's one-line reason, when it failed
 
 
 def in_process_step_ms(scenario, algorithm: str, config: PlannerConfig | None) -> float:
@@ -50,10 +73,18 @@ def in_process_step_ms(scenario, algorithm: str, config: PlannerConfig | None) -
     return float(np.median(np.diff(stamps))) * 1e3 if len(stamps) > 1 else float("nan")
 
 
+def in_process(scenario, algorithm: str, config: PlannerConfig | None) -> tuple[float, RunResult]:
+    """(the median in-process step in ms, the run's result): `swarm sim` on the same scenario."""
+    stamps: list[float] = []
+    out = simulate(scenario, algorithm, config, on_step=lambda k, c: stamps.append(time.perf_counter()))
+    return (float(np.median(np.diff(stamps))) * 1e3 if len(stamps) > 1 else NAN), out.result
+
+
 def swarm_run(scenario, algorithm: str, record: str | None,
-              config: PlannerConfig | None = None) -> tuple[Supervisor, RunResult]:
+              config: PlannerConfig | None = None, deadline_s: float | None = None) -> tuple[Supervisor, RunResult]:
     run_id = new_run_id()
-    sup = Supervisor(scenario, algorithm, config or PlannerConfig(), run_id=run_id, join_timeout_s=120.0, record=record)
+    sup = Supervisor(scenario, algorithm, config or PlannerConfig(), run_id=run_id, join_timeout_s=120.0, record=record,
+                     deadline_s=deadline_s)
     return sup, sup.run()
 
 
@@ -63,39 +94,75 @@ def median_step_ms(sup: Supervisor) -> float:
 
 
 def measure(robots: int, steps: int, algorithm: str, map_spec: str,
-            config: PlannerConfig | None = None, record_dir: Path | None = None) -> SwarmRow:
+            config: PlannerConfig | None = None, record_dir: Path | None = None,
+            deadline_s: float | None = None) -> SwarmRow:
     scenario = build_scenario(map_spec, robots=robots, steps=steps, seed=robots)
-    sup, result = swarm_run(scenario, algorithm, None, config)
-    ref = simulate(scenario, algorithm, config).result
+    sim_ms, ref = in_process(scenario, algorithm, config)
+    sup = Supervisor(scenario, algorithm, config or PlannerConfig(), run_id=new_run_id(), join_timeout_s=120.0,
+                     deadline_s=deadline_s)
+    try:
+        result: RunResult | None = sup.run()
+        failed = None
+    except LaunchError as e:
+        result, failed = None, str(e)
+        log.warning("swarm bench: %d robots failed: %s", robots, e)
     timing = sup.timing[1:] or sup.timing  # step 0 includes the first-message warm-up (also below)
-    med = {k: float(np.median([t.get(k, 0.0) for t in timing])) for k in PHASES}
-    p95 = {k: float(np.percentile([t.get(k, 0.0) for t in timing], 95)) for k in PHASES}
-    startup = (sup.ready_at - sup.started_at) if sup.ready_at else float("nan")
+    med = {k: float(np.median([t.get(k, 0.0) for t in timing])) if timing else NAN for k in PHASES}
+    p95 = {k: float(np.percentile([t.get(k, 0.0) for t in timing], 95)) if timing else NAN for k in PHASES}
+    startup = (sup.ready_at - sup.started_at) if sup.ready_at else NAN
     recorded = None
-    if record_dir is not None:
-        rec, _ = swarm_run(scenario, algorithm, str(record_dir / f"swarm-{robots}.mcap"), config)
-        recorded = median_step_ms(rec)
-    return SwarmRow(robots, steps, startup, med, p95, in_process_step_ms(scenario, algorithm, config),
-                    result.paths == ref.paths, recorded)
+    if record_dir is not None and failed is None:
+        try:
+            rec, _ = swarm_run(scenario, algorithm, str(record_dir / f"swarm-{robots}.mcap"), config, deadline_s)
+            recorded = median_step_ms(rec)
+        except LaunchError as e:
+            log.warning("swarm bench: %d robots, recorded run failed: %s", robots, e)
+    row = SwarmRow(robots, steps, startup, med, p95, sim_ms, result is not None and result.paths == ref.paths,
+                   recorded, map=map_spec, deadline_s=float(sup.deadline_s), failed=failed)
+    add_costs(row, sup, timing)
+    return row
+
+
+def add_costs(row: SwarmRow, sup: Supervisor, timing: list[dict[str, float]]) -> None:
+    """What the run cost (CPU, memory, messages, chain length) into ``row``."""
+    res = sup.resources()
+    if res.steps > 0:
+        row.cpu_ms_per_step = res.cpu_per_step_s * 1e3
+        row.cpu_split_ms = {k: v / res.steps * 1e3 for k, v in res.step_cpu_s.items()}
+        row.wall_ms_per_step = res.step_wall_s / res.steps * 1e3
+    row.cpu_total_s = sum(res.cpu_s.values())
+    if res.robot_hwm_kb:
+        row.rss_max_mb = max(res.robot_hwm_kb) / 1024
+        row.rss_median_mb = float(np.median(res.robot_hwm_kb)) / 1024
+    # a step no move reached the world in time has 0 for every robot key: no measurement
+    rx = {k: float(np.median([t[k] for t in timing if t.get(k, 0) > 0])) for k in RX_KEYS
+          if any(t.get(k, 0) > 0 for t in timing)}
+    row.rx = rx or None
+    hops = [n for k, n in sorted(sup.alive_per_step.items()) if k < row.steps]  # the final event decides nothing
+    if hops:
+        row.hops = float(np.median(hops))
+        if row.hops > 0 and np.isfinite(row.median["chain_ms"]):
+            row.chain_ms_per_hop = row.median["chain_ms"] / row.hops
 
 
 def run_swarm_bench(sizes: tuple[int, ...], steps: int, algorithm: str, out: Path,
                     map_spec: str = DEFAULT_SWARM_MAP, config: PlannerConfig | None = None,
-                    record: bool = False) -> list[SwarmRow]:
+                    record: bool = False, deadline_s: float | None = None) -> list[SwarmRow]:
     """One real swarm per size against the in-process step; with ``record`` every size runs a
-    second time with the recorder on (files in ``out``)."""
+    second time with the recorder on (files in ``out``). The files are rewritten after each size."""
     rows = []
     out.mkdir(parents=True, exist_ok=True)
     for n in sizes:
         log.info("swarm bench: %d robots", n)
-        rows.append(measure(n, steps, algorithm, map_spec, config, out if record else None))
+        rows.append(measure(n, steps, algorithm, map_spec, config, out if record else None, deadline_s))
         print(format_row(rows[-1]), flush=True)
-    write(rows, out, algorithm, map_spec)
+        write(rows, out, algorithm, map_spec)
     return rows
 
 
 HEADER = (f"{'robots':>6} {'start-up s':>10} | {'step ms':>15} | {'sense':>11} {'exchange':>11} {'chain':>11} "
-          f"{'move':>11} | {'in-process':>10} {'ratio':>6} | same paths | recorded step ms (overhead)")
+          f"{'move':>11} | {'in-process':>10} {'ratio':>6} | same paths | recorded step ms (overhead) | "
+          f"{'CPU ms/step':>11} {'cores':>5} {'hops':>5} {'ms/hop':>6} {'RSS MB max/med':>14} {'rx B/msgs':>11}")
 
 
 def format_row(r: SwarmRow) -> str:
@@ -103,9 +170,25 @@ def format_row(r: SwarmRow) -> str:
         return f"{r.median[k]:5.1f}/{r.p95[k]:5.1f}"
 
     ratio = r.median["step_ms"] / r.sim_step_ms if r.sim_step_ms > 0 else float("nan")
-    return (f"{r.robots:>6} {r.startup_s:>10.2f} | {mp('step_ms'):>15} | {mp('sense'):>11} {mp('exchange'):>11} "
+    line = (f"{r.robots:>6} {r.startup_s:>10.2f} | {mp('step_ms'):>15} | {mp('sense'):>11} {mp('exchange'):>11} "
             f"{mp('chain_ms'):>11} {mp('move_ms'):>11} | {r.sim_step_ms:>10.2f} {ratio:>6.1f} | "
-            f"{'yes' if r.identical else 'NO':>10} | {recorded_text(r)}")
+            f"{'yes' if r.identical else 'NO':>10} | {recorded_text(r)} | "
+            f"{r.cpu_ms_per_step:>11.1f} {cores_text(r):>5} {r.hops:>5.0f} {r.chain_ms_per_hop:>6.2f} {f'{r.rss_max_mb:.0f}/{r.rss_median_mb:.0f}':>14} {rx_text(r):>11}")
+    return line + (f" | FAILED: {r.failed}" if r.failed else "")
+
+
+def cores_text(r: SwarmRow) -> str:
+    """CPU per step over wall time per step: how many cores the swarm kept busy."""
+    if not (r.wall_ms_per_step > 0 and np.isfinite(r.cpu_ms_per_step)):
+        return "—"
+    return f"{r.cpu_ms_per_step / r.wall_ms_per_step:.2f}"
+
+
+def rx_text(r: SwarmRow) -> str:
+    """Bytes / messages received per robot per step, "—" when the robots do not report them."""
+    if not r.rx:
+        return "—"
+    return "/".join(f"{r.rx[k]:.0f}" if k in r.rx else "—" for k in RX_KEYS)
 
 
 def recorded_text(r: SwarmRow) -> str:
@@ -114,17 +197,64 @@ def recorded_text(r: SwarmRow) -> str:
     return f"{r.recorded_step_ms:.1f} ({100 * (r.recorded_step_ms / r.median['step_ms'] - 1):+.1f} %)"
 
 
+def _num(x: float | None, fmt: str = ".3f") -> str:
+    return "" if x is None or not np.isfinite(x) else format(x, fmt)
+
+
 def write(rows: list[SwarmRow], out: Path, algorithm: str, map_spec: str) -> None:
     with open(out / "swarm.csv", "w", newline="") as f:
         w = csv.writer(f)
         w.writerow(["robots", "steps", "startup_s", *[f"{k}_median_ms" for k in PHASES],
-                    *[f"{k}_p95_ms" for k in PHASES], "sim_step_ms", "identical_paths", "recorded_step_median_ms"])
+                    *[f"{k}_p95_ms" for k in PHASES], "sim_step_ms", "identical_paths", "recorded_step_median_ms",
+                    "map", "deadline_s", "cpu_ms_per_step", *[f"cpu_{g}_ms_per_step" for g in CPU_GROUPS],
+                    "wall_ms_per_step",
+                    "cpu_total_s", *[f"{k}_per_robot_step" for k in RX_KEYS], "rss_max_mb", "rss_median_mb",
+                    "chain_hops", "chain_ms_per_hop", "failed"])
         for r in rows:
+            split = r.cpu_split_ms or {}
             w.writerow([r.robots, r.steps, f"{r.startup_s:.3f}", *[f"{r.median[k]:.3f}" for k in PHASES],
                         *[f"{r.p95[k]:.3f}" for k in PHASES], f"{r.sim_step_ms:.3f}", r.identical,
-                        "" if r.recorded_step_ms is None else f"{r.recorded_step_ms:.3f}"])
+                        "" if r.recorded_step_ms is None else f"{r.recorded_step_ms:.3f}",
+                        r.map, _num(r.deadline_s, "g"), _num(r.cpu_ms_per_step),
+                        *[_num(split.get(g)) for g in CPU_GROUPS],
+                        _num(r.wall_ms_per_step),
+                        _num(r.cpu_total_s), *[_num((r.rx or {}).get(k), ".1f") for k in RX_KEYS],
+                        _num(r.rss_max_mb, ".1f"), _num(r.rss_median_mb, ".1f"), _num(r.hops, "g"),
+                        _num(r.chain_ms_per_hop), r.failed or ""])
     (out / "swarm.json").write_text(json.dumps({"algorithm": algorithm, "map": map_spec,
-                                                "rows": [r.__dict__ for r in rows]}, indent=1))
+                                                "rows": [_jsonable(r.__dict__) for r in rows]}, indent=1))
+    (out / "swarm.md").write_text(markdown(rows, algorithm, map_spec))
+
+
+def _jsonable(x):
+    """NaN as null (JSON has no NaN)."""
+    if isinstance(x, float) and not np.isfinite(x):
+        return None
+    if isinstance(x, dict):
+        return {k: _jsonable(v) for k, v in x.items()}
+    return x
+
+
+def markdown(rows: list[SwarmRow], algorithm: str, map_spec: str) -> str:
+    """The README's table: ms median / p95 per step (the phases are the slowest robot's), and what scale costs."""
+    def mp(r: SwarmRow, k: str) -> str:
+        return f"{r.median[k]:.1f} / {r.p95[k]:.1f}"
+
+    steps = sorted({r.steps for r in rows})
+    lines = [f"`swarm bench --swarm` ({algorithm}, `{map_spec}`, {', '.join(map(str, steps))} steps; ms median / p95 "
+             "per step; the phases are the slowest robot's; CPU = the whole process tree per step; "
+             "rx = received per robot per step)", "",
+             "| robots | up and ready | swarm step | sense | exchange | decision chain | move | in-process step | "
+             "CPU per step (cores busy) | chain hops | chain per hop | robot peak RSS max / median | rx bytes / msgs | "
+             "same paths as `sim` |",
+             "|" + "---|" * 14]
+    for r in rows:
+        same = "yes" if r.identical else ("failed: " + r.failed if r.failed else "no")
+        lines.append(f"| {r.robots} | {r.startup_s:.2f} s | {mp(r, 'step_ms')} | {mp(r, 'sense')} | "
+                     f"{mp(r, 'exchange')} | {mp(r, 'chain_ms')} | {mp(r, 'move_ms')} | {r.sim_step_ms:.2f} | "
+                     f"{r.cpu_ms_per_step:.1f} ms ({cores_text(r)}) | {r.hops:.0f} | {r.chain_ms_per_hop:.2f} ms | "
+                     f"{r.rss_max_mb:.0f} / {r.rss_median_mb:.0f} MB | {rx_text(r).replace('/', ' / ')} | {same} |")
+    return "\n".join(lines) + "\n"
 
 
 def run(args: argparse.Namespace) -> int:
@@ -132,6 +262,8 @@ def run(args: argparse.Namespace) -> int:
     sizes = int_list(args.swarm_robots, "--swarm-robots")
     if any(n < 1 for n in sizes) or args.swarm_steps < 1:
         raise BenchError("--swarm-robots must be >= 1 and --swarm-steps >= 1")
+    if args.swarm_deadline is not None and not args.swarm_deadline > 0:
+        raise BenchError(f"--swarm-deadline must be > 0, got {args.swarm_deadline}")
     algorithms = resolve_algorithms(args.algorithms, ["proposed"])
     require_distributed(algorithms, "--swarm")
     config = planner_config(args)
@@ -141,6 +273,7 @@ def run(args: argparse.Namespace) -> int:
               "(slowest robot per phase); in-process = `swarm sim` step on the same scenario")
         print(HEADER)
         run_swarm_bench(tuple(sizes), args.swarm_steps, algorithm, Path(args.out) / algorithm,
-                        map_spec=args.swarm_map, config=config, record=args.swarm_record)
-    print(f"wrote {Path(args.out)}/<algorithm>/swarm.csv, swarm.json; {time.perf_counter() - t0:.1f} s")
+                        map_spec=args.swarm_map, config=config, record=args.swarm_record,
+                        deadline_s=args.swarm_deadline)
+    print(f"wrote {Path(args.out)}/<algorithm>/swarm.csv, swarm.json, swarm.md; {time.perf_counter() - t0:.1f} s")
     return 0

@@ -6,8 +6,12 @@ in *this* process (no pool, so nothing competes for the CPU), watched by the ben
 :class:`tools.bench.trials.Stopwatch`:
 
 * per robot decision: one robot's turn, i.e. the legal moves and its planner's decision (for
-  ``proposed`` this includes planning on the VBIN and the VBIN update handed to the next robot;
-  the first robot's turn also carries ``begin_step``, the VBIN copy);
+  ``proposed`` this includes planning on the VBIN and the VBIN update handed to the next robot:
+  the whole grid's integration by default, a patch around the robot with
+  ``--set proposed.vbin=local``; the first robot's turn also carries ``begin_step``, the VBIN
+  copy). Nothing in a turn passes over all the robots in Python, so it does not grow with their
+  number; a step grows linearly, plus the decision order's nearest-neighbour chain (O(N^2) by
+  definition, vectorised);
 * per swarm step: the whole decision chain (order and every robot's turn) plus sharing the
   observations and the BIN update, i.e. one full lockstep step except the world's own work
   (sensing and move arbitration).

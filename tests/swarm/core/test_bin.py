@@ -3,7 +3,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 
-from swarm.core.bin import BinParams, equilibrium, external_input, integrate, lateral_input
+from swarm.core.bin import BinParams, equilibrium, external_input, integrate, integrate_patch, lateral_input, reach
 
 P = BinParams()
 
@@ -88,3 +88,52 @@ def test_activity_spreads_from_unsearched_cells():
     rho[0, 0] = P.C
     Q = equilibrium(rho, P)
     assert np.all(np.diff(Q[0]) < 0) and Q[0, -1] > 0
+
+
+@st.composite
+def patches(draw):
+    """A random belief-like grid and a patch of it, with random integration settings."""
+    h, w = draw(st.integers(1, 30)), draw(st.integers(1, 30))
+    seed = draw(st.integers(0, 2**32 - 1))
+    rng = np.random.default_rng(seed)
+    Q = rng.uniform(-P.D, P.B, (h, w))
+    rho = rng.choice([-P.C, 0.0, P.C], (h, w))
+    r0, c0 = draw(st.integers(0, h - 1)), draw(st.integers(0, w - 1))
+    r1, c1 = draw(st.integers(r0 + 1, h)), draw(st.integers(c0 + 1, w))
+    params = BinParams(time=draw(st.sampled_from([0.0, 1.0, 5.0, 20.0, 37.5])), substeps=draw(st.integers(1, 6)),
+                       scheme=draw(st.sampled_from(["exact", "euler"])))
+    return Q, rho, slice(r0, r1), slice(c0, c1), params
+
+
+@settings(max_examples=300, deadline=None)
+@given(patches())
+def test_integrate_patch_equals_the_full_integration_inside_and_keeps_the_rest(case):
+    Q, rho, rows, cols, params = case
+    full = integrate(Q, rho, params)
+    local = Q.copy()
+    integrate_patch(local, lambda rs, cs: rho[rs, cs], params, rows, cols)
+    inside = np.zeros(Q.shape, bool)
+    inside[rows, cols] = True
+    assert np.allclose(local[inside], full[inside], rtol=0, atol=1e-12)
+    assert np.array_equal(local[~inside], Q[~inside])
+
+
+@settings(max_examples=100, deadline=None)
+@given(st.integers(1, 6), st.floats(2.0, 10.0), st.integers(0, 2**32 - 1))
+def test_a_change_travels_exactly_reach_cells_in_one_integration(substeps, sub_time, seed):
+    """The halo of integrate_patch is exactly wide enough: with positive activity everywhere (so
+    every cell passes its change on), a change of one cell's Q reaches ``reach`` cells and no
+    further (sub-steps of at least 2 units, so that what arrives is not lost to rounding)."""
+    params = BinParams(time=substeps * sub_time, substeps=substeps)
+    m = reach(params)
+    n = 2 * m + 5
+    rng = np.random.default_rng(seed)
+    Q = rng.uniform(0.05, P.B, (n, n))
+    rho = np.zeros((n, n))  # searched free: the activity is the neighbours' alone, the most sensitive to them
+    bumped = Q.copy()
+    bumped[n // 2, n // 2] -= 0.04
+    diff = np.abs(integrate(bumped, rho, params) - integrate(Q, rho, params))
+    rr, cc = np.indices(diff.shape)
+    dist = np.maximum(abs(rr - n // 2), abs(cc - n // 2))
+    assert not diff[dist > m].any()
+    assert diff[dist == m].max() > 0

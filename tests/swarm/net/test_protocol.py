@@ -42,6 +42,13 @@ def test_every_message_roundtrips():
         (P.StepMsg(3, [(0, 0), (1, 1), (2, 2), (3, 3)], [True] * 4, 0.5), "world", P.key_step(RUN)),
         (P.DoneMsg({"steps": 3}), "world", P.key_done(RUN)),
         (P.SenseRequest(1, 3), "robot1", None),
+        (P.SensedMsg(3, [obs(), obs(robot=2, cell=(5, 5))]), "world", P.key_sensed(RUN)),
+        (P.MovesMsg(3, [P.MoveMsg(1, 3, (4, 4), [], {"rx_bytes": 12.0, "rx_msgs": 3.0})]), "world",
+         P.key_moves_query(RUN)),
+        (P.MoveMsg(1, 3, (4, 4), []), "world", P.key_move_served(RUN, 1)),
+        (P.HeldMsg(2, 3, 1, 12.5, token), "robot2", P.key_held(RUN, 2)),
+        (P.HeldMsg(1, 3, 2, 0.5, token), "robot1", P.key_held_served(RUN, 1)),
+        (P.HeldMsg(0, 3, 0), "robot0", P.key_held(RUN, 0)),
     ]
     for msg, sender, key in cases:
         for secret in (None, SECRET):
@@ -155,6 +162,22 @@ def test_a_move_names_only_robots_gone_around():
     assert "around" not in plain(P.MoveMsg(1, 3, (4, 4), []))  # absent in the usual case
     with pytest.raises(P.ProtocolError, match="timing"):
         P.decode(move_with(timing={"lunch": 1.0}), RUN, P.key_move(RUN, 1), LIM)
+
+
+def test_chain_replies_are_checked():
+    token = P.TokenMsg(3, 2, [1, 2, 0], [], [])
+    for bad in (P.HeldMsg(1, 3, 1, 0.0, token),  # robot 1 holding a token addressed to robot 2
+                P.HeldMsg(2, 3, 0, 0.0, token),  # a token at stage 0
+                P.HeldMsg(2, 4, 1, 0.0, token)):  # another step's token
+        with pytest.raises(P.ProtocolError, match="token"):
+            roundtrip(bad, f"robot{bad.robot}", P.key_held(RUN, bad.robot))
+    with pytest.raises(P.ProtocolError, match="sent a message about robot"):
+        roundtrip(P.HeldMsg(2, 3, 0), "robot1", P.key_held(RUN, 1))
+    with pytest.raises(P.ProtocolError, match="repeated"):
+        roundtrip(P.SensedMsg(3, [obs(), obs()]), "world", P.key_sensed(RUN))
+    with pytest.raises(P.ProtocolError, match="not of this step"):
+        roundtrip(P.SensedMsg(4, [obs()]), "world", P.key_sensed(RUN))
+    assert P.owner_of_key(RUN, P.key_held_served(RUN, 3)) == "robot3"
 
 
 def test_served_replies_belong_to_the_world():

@@ -44,7 +44,7 @@ def test_every_message_is_recorded(recorded_run):
     path, result = recorded_run
     rec = read_recording(path)
     kinds = Counter(env.kind for _, env in rec.envelopes())
-    assert kinds["move"] == 4 * 30 and kinds["obs"] == 4 * 30
+    assert kinds["move"] == 4 * 30 and kinds["sensed"] == 30  # every robot's observation in one message a step
     assert kinds["token"] == 3 * 30 and kinds["step"] == 31 and kinds["done"] == 1
     done = next(env.msg for _, env in rec.envelopes() if isinstance(env.msg, P.DoneMsg))
     assert done.result == result

@@ -21,8 +21,9 @@ class Published:
 
 
 def serve_current(world: WorldProcess, robot: int) -> None:
-    obs = world.observations[robot]
-    world.serve_once((obs.step, obs.robot), P.key_obs_served(world.bus.run, robot), obs)
+    """As the moves queryable does with each move it served."""
+    move = world.moves.setdefault(robot, P.MoveMsg(robot, world.step, (0, 0), []))
+    world.serve_once((move.step, move.robot), P.key_move_served(world.bus.run, robot), move)
 
 
 def test_a_served_reply_is_published_once_and_the_marks_do_not_pile_up() -> None:
@@ -38,9 +39,9 @@ def test_a_served_reply_is_published_once_and_the_marks_do_not_pile_up() -> None
         world.publish_served()
         assert len(world._served) <= 2 * 2  # this step's and the last one's (a reply read just before)
     assert [(m.step, m.robot) for _, m in bus.sent] == [(s, s % 3) for s in range(40)]
-    late = world.observations[0]  # step 39's, read by a query thread just before the world moves on
+    late = P.MoveMsg(0, 39, (0, 0), [])  # step 39's, read by a query thread just before the world moves on
     world.step = 40
     world.sense_all()
-    world.serve_once((late.step, late.robot), P.key_obs_served(bus.run, 0), late)
+    world.serve_once((late.step, late.robot), P.key_move_served(bus.run, 0), late)
     world.publish_served()
     assert len(bus.sent) == 40  # already served at step 39: not published a second time

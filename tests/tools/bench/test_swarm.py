@@ -1,6 +1,8 @@
 import csv
+import json
 
 from swarm.cli import main
+from tools.bench.swarm import PHASES, SwarmRow, format_row, markdown, rx_text
 
 
 def test_swarm_bench_measures_a_real_swarm(tmp_path, capsys):
@@ -15,12 +17,41 @@ def test_swarm_bench_measures_a_real_swarm(tmp_path, capsys):
         assert float(r["step_ms_median_ms"]) > 0 and float(r["startup_s"]) > 0
         parts = sum(float(r[f"{k}_median_ms"]) for k in ("sense", "exchange", "chain_ms", "move_ms"))
         assert parts <= float(r["step_ms_median_ms"]) * 1.5
-    assert "same paths" in out
+        # what scale costs: CPU of the whole tree, peak RSS, the chain's hops (every robot), no failure
+        cpu = float(r["cpu_ms_per_step"])
+        assert cpu > 0 and float(r["cpu_robots_ms_per_step"]) > 0 and float(r["cpu_total_s"]) * 1e3 > cpu
+        split = sum(float(r[f"cpu_{g}_ms_per_step"] or 0) for g in ("supervisor", "world", "recorder", "robots"))
+        assert abs(split - cpu) < 1e-2
+        assert 0 < float(r["rss_median_mb"]) <= float(r["rss_max_mb"]) < 2000
+        assert float(r["chain_hops"]) == float(r["robots"]) and float(r["chain_ms_per_hop"]) > 0
+        assert float(r["wall_ms_per_step"]) > 0 and r["failed"] == "" and r["deadline_s"] == "1"
+        for k in ("rx_bytes_per_robot_step", "rx_msgs_per_robot_step"):  # when the robots report them
+            assert r[k] == "" or float(r[k]) > 0
+    assert "same paths" in out and "CPU ms/step" in out
+    md = (tmp_path / "proposed" / "swarm.md").read_text()
+    assert "| 2 |" in md and "| 3 |" in md and "CPU per step" in md and "robot peak RSS" in md
+    doc = json.loads((tmp_path / "proposed" / "swarm.json").read_text())
+    assert [row["robots"] for row in doc["rows"]] == [2, 3] and doc["rows"][0]["hops"] == 2
+
+
+def test_swarm_rows_show_what_is_missing_and_failures():
+    """No rx counts: "—"; a size whose run failed keeps its one-line reason in every output."""
+    nan = float("nan")
+    phases = {k: nan for k in PHASES}
+    row = SwarmRow(96, 20, nan, phases, phases, 3.0, False, map="random:40x40:seed=1",
+                   failed="no progress since step 12 for 34 s (limit 34 s; robots up 96/96)")
+    assert rx_text(row) == "—" and "FAILED: no progress since step 12" in format_row(row)
+    assert "failed: no progress since step 12" in markdown([row], "proposed", "random:40x40:seed=1")
+    row.rx = {"rx_bytes": 1234.0, "rx_msgs": 7.0}
+    assert rx_text(row) == "1234/7"
 
 
 def test_swarm_bench_bad_input(capsys):
     assert main(["bench", "--swarm", "--swarm-robots", "0"]) == 2
     assert len(capsys.readouterr().err.strip().splitlines()) == 1
+    assert main(["bench", "--swarm", "--swarm-deadline", "0"]) == 2
+    assert "--swarm-deadline" in capsys.readouterr().err
+    assert main(["bench", "--faults", "--swarm-deadline", "2"]) == 2  # an option of --swarm only
 
 
 def test_swarm_bench_recordings_are_whole_runs(tmp_path, capsys):

@@ -44,3 +44,17 @@ def test_timing_mode_writes_files(tmp_path, capsys):
     doc = json.loads((tmp_path / "timing.json").read_text())
     assert doc["format"] == timing.TIMING_FORMAT and doc["paper_robot_ms"] == 6.7
     assert doc["skipped"] == [{"grid": "8x8", "robots": 4}]
+
+
+def test_timing_covers_256_robots_on_200x200():
+    kept, skipped = timing.timing_combos([(40, 40), (200, 200)], [4, 50, 128, 256])
+    assert (200, 200, 256) in kept and (200, 200, 128) in kept and (40, 40, 50) in kept
+    assert skipped == [(40, 40, 128), (40, 40, 256)]  # 9 * 128 cells of windows > 1600 / 2
+
+
+def test_timing_runs_planner_options(tmp_path):
+    assert bench.main(["--timing", "--timing-grids", "20x20", "--timing-robots", "3", "--timing-steps", "3",
+                       "--set", "proposed.vbin=local", "--out", str(tmp_path), "--quiet"]) == 0
+    doc = json.loads((tmp_path / "timing.json").read_text())
+    assert doc["config"]["options"] == {"proposed": {"vbin": "local"}}
+    assert doc["results"][0]["decisions"] == 9

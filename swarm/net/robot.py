@@ -86,12 +86,24 @@ class Mailbox:
     sensed: dict[int, P.SensedMsg] = field(default_factory=dict)  # step -> every robot's observation
     tokens: dict[tuple[int, int], P.TokenMsg] = field(default_factory=dict)  # (step, to) -> token
     present: set[str] = field(default_factory=set)  # roles whose liveliness token is up
+    left: set[str] = field(default_factory=set)  # roles whose token was up and has gone
     done: P.DoneMsg | None = None
+
+    def gone(self, robot: int) -> bool:
+        """Whether ``robot``'s liveliness token went away. A peer whose token has not reached
+        this robot yet (the step event can overtake it when the run starts) is not gone: it is
+        waited for, and asked, like any other."""
+        return P.role_of_robot(robot) in self.left
 
     def put(self, inbound: Inbound) -> None:
         if inbound.alive is not None:
             role = inbound.key.rsplit("/", 1)[-1]
-            (self.present.add if inbound.alive else self.present.discard)(role)
+            if inbound.alive:
+                self.present.add(role)
+                self.left.discard(role)
+            elif role in self.present:
+                self.present.discard(role)
+                self.left.add(role)
             return
         msg = inbound.env.msg if inbound.env else None
         if isinstance(msg, P.StepMsg):
@@ -275,7 +287,7 @@ class RobotProcess:
             return Token(step, order), [], []
         t0 = time.monotonic()
         ask_at = t0 + wait_s
-        gone = lambda r: P.role_of_robot(r) not in self.mail.present  # noqa: E731
+        gone = self.mail.gone
         seen_gone: set[int] = set()
         while True:
             msg = self.mail.tokens.get((step, self.robot))
@@ -305,7 +317,7 @@ class RobotProcess:
         timeout = min(max(wait_s / 2, 0.05), 1.0)
         for i in range(me - 1, -1, -1):
             r = order[i]
-            if P.role_of_robot(r) not in self.mail.present:
+            if self.mail.gone(r):
                 continue
             env = self.bus.query(P.key_held(self.bus.run, r), P.SenseRequest(self.robot, step), P.HeldMsg, timeout)
             rep = None if env is None else env.msg

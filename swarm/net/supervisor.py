@@ -667,6 +667,9 @@ class Supervisor:
                 raise LaunchError(msg.reason or "the world reported a failure")
             self.timing = msg.timing
             self.final_seen = True
+            if self._cpu_final is None and self._cpu_first is not None:  # done overtook the final step event
+                self.sample()
+                self._cpu_final = (self.scenario.steps, time.monotonic(), self.cpu_by_group())
             return result_from_json(msg.result)
         return None
 

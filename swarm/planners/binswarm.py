@@ -1,85 +1,18 @@
 """`binswarm`: the project's own online planner -- routes over viewpoints, re-planned on what the
 swarm has sensed, passed down the paper's ordered decision chain.
 
-Why
----
-The paper's DMPC stalls in its end game (its BIN settles on a plateau in exhausted regions and the
-pull of far unsearched cells fades within a few cells), so it almost never reaches 100 %. The
-known-map ``oracle`` shows what a plan can do when the map is known: a set of *viewpoints* whose
-3x3 windows cover every cell, routed over the robots to minimise the longest route. binswarm does
-the same online, with only what the robots have sensed.
-
-What it takes from the paper
-----------------------------
-* **The shared belief** each robot keeps (its BIN copy's searched map and known obstacles: the
-  BIN's external input, eq. (5)) is the only map it plans on; the BIN activity itself is not
-  used as a value (its plateau is what stalls the paper's method).
-* **The ordered decision token** (Algorithms 3-4): the first robot of a step's order (random,
-  then nearest neighbour) re-plans and puts the routes into the token; every later robot reads
-  them from the token it receives, and the legality rules of the chain (no robot enters a cell
-  claimed earlier in the order, nor the cell of one deciding later) are the paper's.
-* **Look-ahead** (the idea of eq. (17)): instead of L moves, the whole remaining search is
-  planned and rehearsed, and the plan is re-made on a receding horizon.
-
-What it adds
-------------
-1. **Optimistic viewpoint routing.** Every known obstacle is avoided; every unknown cell counts as
-   free. The cells to cover are the unsearched ones a robot could sense (:class:`swarm.core.routing.
-   Geometry`); viewpoints come from greedy set cover (diagonal lanes 5 apart, which the oracle
-   also weighs, can be added with ``viewpoints``), and routes minimise the makespan with local
-   search (:mod:`swarm.core.routing`, shared with the oracle).
-2. **Re-planning on a receding horizon: a warm repair against a plan from scratch.** At every
-   re-plan the current routes are repaired: viewpoints already seen, or found to be obstacles or
-   unreachable, are dropped; cells no remaining viewpoint covers get new viewpoints (greedy
-   cover), inserted where they add least; local search then improves the routes starting from
-   them. A plan from scratch competes with the repaired one; each is *rehearsed* on the belief's
-   map (unknown cells free) with the real order and legality rules, and the fresh one is kept
-   only when it finishes sooner: a plan adopted whenever it differs would make the robots change
-   their minds too often and leave half-swept regions behind. Re-planning often pays (the plan
-   follows what was just sensed), but a re-plan's work grows faster than the map, so the default
-   cadence follows its size: every ``ceil((cells / replan_cells) ** 1.5)`` steps, i.e. every step
-   up to 40x20, every second on 40x30, every third on 40x40 (``replan_every`` fixes it instead).
-   In the end game (at most ``endgame_viewpoints`` left) re-plans are cheap, and fresh plans also
-   come from the wide viewpoint sets (``wide_viewpoints``: greedy and lanes), which makes the
-   coverage at the step limit vary less between instances.
-3. **Budget awareness.** The run's step budget reaches the planner (``ctx.budget``). When the
-   longest planned route no longer fits in the steps left, the plan is made in *budget mode*:
-   the repaired plan and fresh ones compete, each as it is and trimmed to the steps left (and
-   10-30 % more, since viewpoints swept on the way shorten routes), dropping the viewpoints with
-   the least gain per move (:func:`swarm.core.routing.trim_to_budget`); every variant is rehearsed up
-   to the budget and the one covering the most cells by then wins. Fresh plans then come from
-   the wide viewpoint sets too, since lanes sense the most per move. In budget mode the plan is
-   re-made every ``budget_replan_every`` steps (default: every step on maps of at most
-   ``budget_cells`` cells, 900 = 30x30; on larger ones at the usual cadence, since each such
-   re-plan rehearses some twenty variants): with few steps left, what a robot has just sensed
-   changes which cells pay most.
-4. **Moving.** A robot skips viewpoints of its route that no longer sense anything and heads for
-   the next: among the legal first moves of a shortest path (breadth-first over known-free and
-   unknown cells, from its own search) it takes the one sensing the most unsearched cells, then
-   the lowest heading. A robot whose route is done helps: it goes for the pending viewpoint of
-   another robot that it would reach furthest ahead of that robot's planned arrival; failing
-   that, for the nearest cell that still senses something.
-
-Decentralised as the swarm runs it
-----------------------------------
-A robot decides from its belief, the positions and the token it received; the plan it adopted
-lives in its own ``ctx.memory``. The token carries the plan (``token.extra["binswarm_plan"]``:
-the step it was made, each robot's route as flat cell indices and each viewpoint's planned
-arrival step) only on re-planning steps; on the others each robot follows the plan in its memory.
-A robot that missed a plan (it was restarted, or a token was lost) follows its old one, or, with
-none, re-plans on its own. Only the robots in the step's order (the present ones) get viewpoints:
-the share of a robot that died or was counted out goes to the others at the next re-plan.
-Everything is deterministic, so `swarm launch` reproduces `swarm sim`.
-
-Scale
------
-The routing loops (distance fields, viewpoint cover, route construction and local search,
-rehearsal, budget trim) are compiled (:mod:`swarm.core.route_kernels`); a robot's own search
-towards its target is the numpy wavefront of :mod:`swarm.core.grid`, grown only as far as needed.
-Routing needs a distance field per viewpoint, so past ``max_cells`` map cells (default 2500, a
-50x50 map) binswarm decides as the ``frontier`` planner does (coordinated frontier:
-:func:`swarm.core.frontier_search.coordinated_move`, with the ``frontier`` options of the config).
-The README gives the measured decision times.
+On the shared belief (unknown cells free, known obstacles blocked) it picks viewpoints whose 3x3
+windows cover every unsearched cell a robot could sense and routes them over the robots to
+minimise the longest route (:mod:`swarm.core.routing`, shared with the oracle). The first robot of
+a step's order re-plans on a receding horizon -- a repair of the current routes against a plan
+from scratch, each rehearsed with the chain's real order and legality rules, the sooner kept --
+and hands the plan down in the token (``token.extra["binswarm_plan"]``); later robots keep it in
+their own ``ctx.memory`` until the next re-plan. When the routes no longer fit the run's step
+budget, the variants are trimmed to it and the one covering most by then wins. Past
+``max_cells`` map cells it decides as the ``frontier`` planner does
+(:func:`swarm.core.frontier_search.coordinated_move`). Everything is deterministic, so `swarm
+launch` reproduces `swarm sim`. The full account, and why each choice was made, is
+docs/binswarm.md; the measured figures are in the README.
 """
 
 from __future__ import annotations

@@ -14,6 +14,7 @@ from pathlib import Path
 
 import pytest
 
+from swarm.net import children as C
 from swarm.net import supervisor as S
 from swarm.net.supervisor import Supervisor
 from tests.conftest import CpuBurners, signal_all, wait_for_roles, wait_gone
@@ -151,9 +152,9 @@ def test_the_stall_limit_grows_with_the_deadline_and_the_swarm():
 
 
 
-def _child(role: str, code: str) -> S.Child:
+def _child(role: str, code: str) -> C.Child:
     """A child like the supervisor's (own session); it prints a line when ``code`` has set up."""
-    return S.Child(role, subprocess.Popen([sys.executable, "-c", code.replace("READY", "print('ready', flush=True)")],
+    return C.Child(role, subprocess.Popen([sys.executable, "-c", code.replace("READY", "print('ready', flush=True)")],
                                           stdin=subprocess.DEVNULL, stdout=subprocess.PIPE, text=True,
                                           start_new_session=True))
 
@@ -173,7 +174,7 @@ def test_stopping_children_that_are_stopped_or_ignore_sigterm_is_bounded():
         sup.stop_children(S.SIGNAL_GRACE_S)
         elapsed = time.monotonic() - t0
         assert all(c.proc.returncode is not None for c in sup.children)
-        assert elapsed < S.SIGNAL_GRACE_S + S.KILL_WAIT_S + 0.2
+        assert elapsed < S.SIGNAL_GRACE_S + C.KILL_WAIT_S + 0.2
         assert sup.children[1].proc.returncode == -signal.SIGKILL  # it ignored SIGTERM
     finally:
         for c in sup.children:
@@ -205,7 +206,7 @@ def test_a_child_never_blocks_on_a_stderr_nobody_reads():
     """The relay reads the children's stderr at once; when our own stderr takes nothing it keeps
     the latest part, drops the rest, and its flush is bounded."""
     r, w = os.pipe()  # our "stderr": never read
-    relay = S.StderrRelay(out_fd=w)
+    relay = C.StderrRelay(out_fd=w)
     err = relay.pipe()
     flood = "import sys\nfor _ in range(3000): sys.stderr.write('x' * 999 + '\\n')"
     p = subprocess.Popen([sys.executable, "-c", flood],
@@ -216,7 +217,7 @@ def test_a_child_never_blocks_on_a_stderr_nobody_reads():
         t0 = time.monotonic()
         assert relay.close(0.3) is False  # nobody takes it
         assert time.monotonic() - t0 < 1.0
-        assert relay.dropped > 0 and relay.size <= S.RELAY_MAX_BYTES
+        assert relay.dropped > 0 and relay.size <= C.RELAY_MAX_BYTES
     finally:
         if p.poll() is None:
             p.kill()

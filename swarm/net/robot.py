@@ -32,6 +32,12 @@ from swarm.net.transport import Bus, Inbound, open_session
 
 log = logging.getLogger(__name__)
 
+# How long a robot waits for a holder in the decision chain, in units of its wait (a quarter of
+# the step deadline); see RobotProcess.token_for.
+MOVED_GRACE = 0.4  # after the holder's move is seen at the world, for its token to come
+HOLD_BOUND = 40.0  # a holder that answers but holds its input this long (10 deadlines) is skipped
+ASK_MAX = 4.0  # the longest pause between asks about a slow holder
+
 
 class RobotError(RuntimeError):
     """The run cannot go on for this robot (no world, timeout); one line for the user."""
@@ -200,9 +206,10 @@ class RobotProcess:
 
     Waiting is bounded everywhere: a robot whose token does not come within a quarter of the
     step deadline, or whose predecessor goes away, asks the robots before it where the chain is;
-    a holder that is gone, or has sat on its input for that long, is skipped -- the robot takes
-    over from the last token handed down the order, keeping clear of the moves the skipped
-    robots made (from the world). A robot that finds itself behind (frozen, restarted) fetches
+    a holder that is gone, or made its move without its token following, is skipped (one that
+    is only slow is waited for, up to ten deadlines) -- the robot takes over from the last
+    token handed down the order, keeping clear of the moves the skipped robots made (from the
+    world). A robot that finds itself behind (frozen, restarted) fetches
     the shared map and BIN from the world and rejoins.
     """
 
@@ -275,11 +282,16 @@ class RobotProcess:
 
         Only its own token comes to a robot. When it has waited ``wait_s`` for it, or a robot
         before it goes away, it asks where the chain is (:meth:`locate`): the *holder* is the
-        latest robot before it that has received its input. A holder that is gone, or has sat on
-        its input for ``wait_s``, is skipped -- by the first robot after it that is still present,
-        so the chain never forks (after ``2 * wait_s`` by whoever waits, in case the robots in
-        between are frozen too). The skipped robots' moves, if they made any, are recorded in
-        the token so that nobody collides with them. In a fault-free run nobody asks.
+        latest robot before it that has received its input. A holder is skipped when it is
+        *stuck*: gone (its liveliness went: killed, or frozen past its lease), or it made its move
+        (the world has it) but its token has not come ``MOVED_GRACE`` wait_s later (a fault lost
+        or delays it), or it has held its input for ``HOLD_BOUND`` wait_s (10 deadlines), or the
+        world moved on to the next step meanwhile. A holder that is only slow (a loaded machine:
+        alive, still deciding) is waited for and asked again, with a backoff. It is skipped by the
+        first robot after it that is still present, so the chain never forks (by whoever waits,
+        a ``wait_s`` after it is stuck, in case the robots in between are frozen too). The skipped
+        robots' moves, if they made any, are recorded in the token so that nobody collides with
+        them. In a fault-free run on an idle machine nobody asks.
         """
         me = order.index(self.robot)
         if me == 0:
@@ -287,8 +299,11 @@ class RobotProcess:
             return Token(step, order), [], []
         t0 = time.monotonic()
         ask_at = t0 + wait_s
+        every = wait_s  # the pause between asks about a slow holder: doubles up to ASK_MAX wait_s
         gone = self.mail.gone
         seen_gone: set[int] = set()
+        moved_at: dict[int, float] = {}  # holder -> when its move was first seen at the world
+        stuck_at: dict[int, float] = {}  # holder -> when it was first seen stuck
         while True:
             msg = self.mail.tokens.get((step, self.robot))
             if msg is not None:
@@ -300,13 +315,36 @@ class RobotProcess:
                 if isinstance(where, P.TokenMsg):  # handed to this robot and on its way: take it
                     return token_from_msg(where, shape, lo, hi), [], []
                 j, held, since = where
-                waited = time.monotonic() - max(since, t0)
-                stuck = gone(order[j]) or waited > wait_s
-                if stuck and (all(gone(r) for r in order[j + 1:me]) or waited > 2 * wait_s):
-                    return self.take_over(step, order, j, me, held, shape, lo, hi)
-                # ask again when the holder will have sat on its input long enough (or someone goes)
-                ask_at = max(max(since, t0) + (2 if stuck else 1) * wait_s, time.monotonic() + 0.01)
+                now = time.monotonic()
+                base = max(since, t0)
+                h = order[j]
+                moved_on = self.mail.latest_step(step + 1) is not None  # the world is past this step
+                if not gone(h) and not moved_on and h not in moved_at and now - base > wait_s \
+                        and h in self.moves_made(step):
+                    moved_at[h] = now
+                stuck = (gone(h) or moved_on or now - base > HOLD_BOUND * wait_s
+                         or (h in moved_at and now - moved_at[h] >= MOVED_GRACE * wait_s))
+                if stuck:
+                    stuck_at.setdefault(h, now)
+                    if all(gone(r) for r in order[j + 1:me]) or moved_on or now - stuck_at[h] > wait_s:
+                        return self.take_over(step, order, j, me, held, shape, lo, hi)
+                    ask_at = stuck_at[h] + wait_s  # the robots in between go first, if they are there
+                elif h in moved_at:
+                    ask_at = moved_at[h] + MOVED_GRACE * wait_s
+                elif now - base < wait_s:
+                    ask_at = base + wait_s  # ask again when it will have held its input that long
+                else:  # alive, still deciding: ask again later (a loaded machine is slow, not faulty)
+                    ask_at = min(now + every, base + HOLD_BOUND * wait_s)
+                    every = min(every * 2, ASK_MAX * wait_s)
+                ask_at = max(ask_at, time.monotonic() + 0.01)
             self.take_one(min(max(ask_at - time.monotonic(), 0.001), 0.1))  # any inbox item wakes it up
+
+    def moves_made(self, step: int) -> set[int]:
+        """The robots whose move of ``step`` the world has (empty when it does not answer, or is
+        at another step)."""
+        env = self.bus.query(P.key_moves_query(self.bus.run), P.SenseRequest(self.robot, step), P.MovesMsg,
+                             timeout=1.0)
+        return set() if env is None or env.msg.step != step else {m.robot for m in env.msg.moves}
 
     def locate(self, step: int, order: list[int], me: int, t0: float,
                wait_s: float) -> tuple[int, P.TokenMsg | None, float] | P.TokenMsg:

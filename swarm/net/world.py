@@ -10,7 +10,9 @@ frozen past its lease) is counted out from the next step: its body keeps its cel
 stays put. One that comes back (resumed, restarted) is counted in again and resynchronises
 from the world's copy of the shared belief -- the world applies every observation itself, so
 its copy is exactly the robots'. A robot that never comes back ends its path with ``died_at``.
-A present robot whose move misses the step deadline stays where it is for that step. With
+A present robot whose move misses the step deadline stays where it is for that step; the
+deadline follows the swarm's pace (:meth:`WorldProcess.move_wait_s`), so a loaded machine is
+waited for rather than taken for a faulty one. With
 ``snapshot`` the world writes its state after every step's sensing; a restarted world resumes
 from it (``resume``) and re-announces that step.
 """
@@ -40,6 +42,11 @@ from world.model import World
 log = logging.getLogger(__name__)
 
 RESUME_SETTLE_S = 0.5  # a resumed world first hears which robots are still there
+# The wait for a step's moves follows the swarm's pace (a loaded machine is slow, not faulty):
+PACE_STEPS = 9  # the recent steps whose median duration sets the pace ...
+PACE_FACTOR = 4.0  # ... the wait is this many of them, never less than the configured deadline ...
+PACE_CAP_DEADLINES = 8.0  # ... nor more than this many deadlines (below the supervisor's stall limit)
+START_DEADLINES = 8.0  # the first step a world process runs (imports, first decisions, resyncs)
 
 
 class WorldError(RuntimeError):
@@ -78,6 +85,7 @@ class WorldProcess:
         self.absent_since: dict[int, int] = {}
         self.coverage: list[float] = []
         self.timing: list[dict[str, float]] = []
+        self.paces: list[float] = []  # how long the last PACE_STEPS steps' moves took to come in (s)
 
     # -- queryables (zenoh threads) ----------------------------------------------------------
     def on_config(self, query: zenoh.Query) -> None:
@@ -204,21 +212,44 @@ class WorldProcess:
                                  + ", ".join(P.role_of_robot(i) for i in missing))
             self.drain(min(left, 0.5))
 
+    def move_wait_s(self) -> float:
+        """How long a step waits for its moves: the configured deadline, or ``PACE_FACTOR`` times
+        the median of the recent steps' durations when the swarm runs slower than that (a loaded
+        machine), at most ``PACE_CAP_DEADLINES`` deadlines; the first step this process runs
+        (start-up, a resume) gets ``START_DEADLINES``, within the join timeout."""
+        if not self.paces:
+            return max(self.deadline_s, min(START_DEADLINES * self.deadline_s, self.start_timeout_s))
+        pace = PACE_FACTOR * float(np.median(self.paces))
+        return max(self.deadline_s, min(pace, PACE_CAP_DEADLINES * self.deadline_s))
+
     def collect_moves(self) -> dict[int, P.MoveMsg]:
-        """Moves of the robots counted in this step, until all are in or the deadline passes."""
+        """Moves of the robots counted in this step, until all are in or the wait
+        (:meth:`move_wait_s`) passes. A robot that goes away is not waited for; the robots after
+        it in the decision chain then go around it, and get a fresh deadline to do so (within
+        the cap)."""
         moves = self.moves  # shared with the moves queryable: written under the lock
         counted = {i for i in range(self.n) if self.world.alive[i]}
-        deadline = time.monotonic() + self.deadline_s
+        wait = self.move_wait_s()
+        start = time.monotonic()
+        deadline = start + wait
+        cap = start + max(wait, PACE_CAP_DEADLINES * self.deadline_s)
+        present = counted & self.present
         while not counted & self.present <= set(moves):
-            left = deadline - time.monotonic()
+            now = time.monotonic()
+            if not counted & self.present >= present:  # someone went away mid-step
+                deadline = max(deadline, min(now + self.deadline_s, cap))
+            present = counted & self.present
+            left = deadline - now
             if left <= 0:
                 late = sorted(counted & self.present - set(moves))
-                log.warning("step %d: no move from robots %s within %.2f s: they stay", self.step, late, self.deadline_s)
+                log.warning("step %d: no move from robots %s within %.2f s: they stay", self.step, late,
+                            now - start)
                 break
             m = self.drain(min(left, 0.05))
             if m is not None and m.step == self.step and m.robot in counted:
                 with self._lock:
                     moves[m.robot] = m
+        self.paces = (self.paces + [time.monotonic() - start])[-PACE_STEPS:]
         return {i: m for i, m in moves.items() if i in self.present}
 
     def result(self) -> RunResult:

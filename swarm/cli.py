@@ -100,9 +100,10 @@ def build_parser() -> Parser:
                    help="start no robots: wait for `swarm robot --connect ... --run RUN --id K` from anywhere")
     p.add_argument("--run", default=None, metavar="RUN", help="run id (default: time + random suffix)")
     p.add_argument("--deadline", type=float, default=None, metavar="S",
-                   help="per-step deadline in seconds (default 1; 2 for binswarm, whose re-planning steps take "
-                        "longer): a robot that misses it stays for that step, and a quarter of it is "
-                        "how long a robot waits for a silent peer before going around it")
+                   help="the least per-step deadline in seconds (default 1; 2 for binswarm, whose re-planning "
+                        "steps take longer); the world waits 4x the recent median step when that is longer, up to "
+                        "8 deadlines, and a robot that misses it stays for that step; a quarter of it is when a "
+                        "robot whose token is late first asks where the decision chain is")
     p.add_argument("--join-timeout", type=float, default=60.0, metavar="S",
                    help="how long the world waits for all robots to join (default 60)")
     p.add_argument("--quiet", action="store_true", help="no progress display")

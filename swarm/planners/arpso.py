@@ -1,60 +1,9 @@
 """Baseline `arpso`: adaptive robotic PSO with a potential-field fitness on uncovered area [10].
 
-The paper compares against A-RPSO (Dadgar, Jafari and Hamzeh, 2016) and says only that "the
-potential field function is taken as the fitness function to guide the robot to search the
-uncovered area". [10] was written for target search in continuous space, so this is a
-reconstruction on the grid; every choice below is ours and is documented because it changes
-results. Each robot is one particle; its position is its cell.
-
-Fitness (what a particle climbs), for a cell x seen by robot i::
-
-    F(x) = A(x) - k_obs * O(x) - k_rob * R(x)
-    A(x) = sum_{u in U(x)} 1 / (1 + |u - x|)  /  (the same sum over the whole disc)
-    O(x) = sum_{o known obstacle or off-map, 0 < |o - x| <= R_o} 1 / |o - x|  /  (its maximum)
-    R(x) = sum_{j != i} max(0, 1 - |p_j - x| / R_r)
-
-A is the potential-field attraction of uncovered area, normalised to [0, 1]: U(x) are the
-unsearched cells within R_a of x that are in line of sight, i.e. no known obstacle on the segment
-between (``line_of_sight``). Without that test, unsearched space behind a known wall pulls a
-robot into the wall, where attraction and repulsion pin it for the rest of the run. All
-unsearched cells in sight count, not only those bordering searched free cells: the field must
-keep its pull towards open unexplored space. O repels from
-known obstacles and the map edge; R repels from the other robots (their next cells when they
-have already decided this step, else their current cells), which is what spreads the swarm.
-Distances are Euclidean. Everything comes from the shared belief, the positions and the token,
-never from ground truth.
-
-Velocity update (RPSO, Couceiro et al., with A-RPSO's adaptive inertia)::
-
-    v <- w v + c1 r1 (p - x) + c2 r2 (g - x) + c3 r3 (o - x),   |v| <= v_max
-
-* p, personal best: the best-fitness cell the robot has seen. The robot sees its 3x3 window, so
-  each step the candidates are its free window cells and its previous personal best; because
-  the fitness of a place falls as it is searched, the old best is *re-evaluated* on the current
-  belief rather than compared by its stale value (a dynamic-fitness PSO). Ties keep the old one.
-* g, global best: the best personal best in the swarm. It travels down the decision order in
-  ``token.extra["pso_bests"]`` (``[row, col]`` per earlier robot), and each robot remembers the
-  global best it last saw in ``ctx.memory`` so the first robot of a step still has one. Each
-  robot re-evaluates all of them with its own fitness (which repels from the other robots) and
-  takes the best, itself included.
-* o, obstacle-avoidance point (RPSO's third term): the free window cell with the least obstacle
-  repulsion O (x itself when nothing is near, so the term vanishes in the open).
-* r1, r2, r3: uniform per-dimension draws from ``ctx.rng(Purpose.PSO)``.
-* Adaptive inertia, A-RPSO's addition to RPSO. [10] is not in this repository; we use the
-  dynamic-adaptation rule of Yang et al. (2007), which is how we read A-RPSO's inertia: the
-  evolution-speed factor h = min(A(p_prev), A(p)) / max(A(p_prev), A(p)) and the aggregation
-  degree s = min(A(g), A_avg) / max(A(g), A_avg), with A_avg the mean attraction at the robots'
-  cells; w = w_ini - alpha (1 - h) + beta s, clipped to [w_min, w_max]. A fast-changing best (h
-  small) lowers w to exploit; a swarm whose cells are as good as its best (s near 1) raises it to
-  break out and explore. Both use the attraction A alone, which is never negative.
-* v is the particle's own continuous velocity, kept in ``ctx.memory["v"]`` (a list) across steps.
-
-Discretisation: the robot takes the legal heading whose unit vector makes the smallest angle
-with v (largest cosine); equal cosines are split by a seeded draw. When |v| is negligible (the
-particle has converged on its own cell) it takes the legal neighbour with the highest fitness.
-
-Persistent state lives only in ``ctx.memory``: ``v`` ([dr, dc]), ``pbest`` ([r, c]),
-``pbest_a`` (A at the personal best when last evaluated) and ``gbest`` ([r, c]).
+The paper says only that "the potential field function is taken as the fitness function to
+guide the robot to search the uncovered area"; this is a reconstruction of A-RPSO (Dadgar,
+Jafari and Hamzeh, 2016) on this grid world, its choices documented because they change
+results: docs/planners.md#arpso.
 """
 
 from __future__ import annotations

@@ -1,89 +1,12 @@
-"""`oracle`: the known-map bound. It reads the ground truth, so it runs in `swarm sim` and
-`swarm bench` only (``distributed = False``: `swarm launch` refuses it with one line).
+"""`oracle`: the known-map bound. It reads the ground truth (through
+:meth:`Planner.bind_ground_truth`), so it runs in `swarm sim` and `swarm bench` only
+(``distributed = False``: `swarm launch` refuses it with one line).
 
-What it is for
---------------
-Every other planner explores an unknown map. The oracle is handed the map, the starts and the
-step budget before the run and plans the whole search in advance, so every table can show the
-gap between a planner and a *plan that is achievable on that very instance*. The true limit of
-any planner lies between the oracle and the naive bound: the robots' start windows sense at
-most 9 cells each, and a move senses at most 5 new cells (a diagonal move; a straight one 3),
-so covering all ``C`` cells with ``N`` robots takes at least ``ceil((C - 9 N) / (5 N))`` steps
-(:func:`naive_bound`).
-
-How it gets the ground truth
-----------------------------
-Through the hook the `Planner` interface declares for it: the oracle sets
-``reads_ground_truth = True`` (and ``distributed = False``), and :func:`swarm.sim.bind_ground_truth`
-calls ``planner.bind_ground_truth(obstacles, starts, seed, budget)`` once before the first step,
-in `swarm sim` and in the bench's own loop. ``decide`` raises if the planner was never bound.
-
-The plan (computed once, in ``bind_ground_truth``)
---------------------------------------------------
-1. **Cells to cover**: every cell inside the 3x3 window of a free cell reachable from the starts
-   (obstacle cells count: they are searched when sensed from a neighbour).
-2. **Viewpoints**: a set of free cells whose windows cover them all. Three candidate sets are
-   built and each is carried through steps 3-5; the plan with the best result wins:
-
-   * ``greedy``: greedy set cover (the cell whose window holds the most uncovered cells; ties
-     row-major), which tends to tile the map with disjoint windows, 3 cells apart;
-   * ``lanes-k`` for both diagonal directions: the cells of diagonal lanes 5 apart
-     (``(r - c) mod 5 = k`` or ``(r + c) mod 5 = k``: a robot walking such a lane senses 5 new
-     cells per move, the maximum) that lie in unbroken runs of at least 3 free cells, completed
-     greedily where obstacles break the lanes; the offset ``k`` is the one whose lanes cross the
-     fewest obstacle cells.
-
-   Redundant viewpoints (every cell of the window covered by another one) are then pruned.
-3. **Routes**: viewpoints are assigned to robots and ordered to minimise the makespan (the
-   longest route, in moves, with breadth-first distances on the 8-connected free grid, corner
-   cutting allowed as the robots move; one breadth-first search per viewpoint, compiled). A single
-   route through every viewpoint is built first (nearest neighbour, then the local search below)
-   and cut into N consecutive arcs, one per robot, minimising the longest start-to-arc plus arc
-   length (:func:`split_tour`). Local search then improves the N routes: 2-opt within a route,
-   relocation of segments of 1-3 viewpoints (optionally reversed) to any position of any route,
-   and exchange of two routes' tails (2-opt*). A move is taken when it does not lengthen the
-   longest route and lowers ``sum((L / max L) ** 12)`` over the route lengths (a smooth stand-in
-   for comparing the sorted lengths). The search stops after ``search_work`` candidate
-   positions (a work cap, not a clock: the plan is the same on any machine and under any load).
-   The search is compiled (:mod:`swarm.core.route_kernels`). The default cap (3 million) is
-   where more work stops shortening the makespan on 40x40 bench instances.
-4. **Responsibilities**: every cell to cover is assigned to the viewpoint that covers it first
-   in the plan's time (route distance); a viewpoint whose assigned cells are all searched is
-   skipped, which keeps coverage complete (each cell's viewpoint is either visited or its cells
-   were already seen) and lets the windows swept on the way shorten the routes.
-5. **Rehearsal**: each candidate plan is played out exactly as the simulator will run it (the
-   same decision order, the same legality rules, the same move rule below), which gives its
-   true makespan and coverage curve; the candidate with the smallest makespan wins (then the
-   most cells covered early). The winner's routes are then re-balanced up to ``rebalance``
-   times by their rehearsed finishing times rather than their planned lengths (the windows
-   swept on the way save some routes more moves than others), kept while the rehearsal improves.
-   Candidates are cached per instance (the bench runs the oracle with two budgets on the same
-   instance).
-
-Budget-aware variant
---------------------
-When the step budget is shorter than the winning plan's makespan, the goal becomes the most
-cells covered *by the budget*: each candidate's routes are trimmed to a length limit by dropping
-the viewpoints with the least gain (assigned cells) per move of detour, then refilled with the
-dropped ones that fit, best gain first (:func:`trim_to_budget`). Limits from the budget to 30 %
-above it are tried, since skipped viewpoints make routes shorter than planned. Every variant is
-rehearsed up to the budget, and the one covering most cells by then is kept (the untrimmed
-plans are candidates too).
-
-Moving (each decision)
-----------------------
-A robot skips the viewpoints of its route whose assigned cells are all searched and heads for
-the next one: among the legal moves that get closest to it (breadth-first distance on the free
-grid) it takes the one that senses the most unsearched cells, then the lowest heading. When a
-robot is blocked (another robot's cell), the same rule takes the legal move that keeps it
-closest, and its route continues from wherever it is: the remainder is re-planned lazily,
-step by step. A robot whose route is done helps: it heads for the pending viewpoint of another
-robot that it would reach the furthest ahead of that robot (``help``), and failing that for the
-nearest cell that still senses something. Once everything is searched it keeps moving (the
-lowest legal heading): robots stay only when boxed in.
-
-Everything is a function of the scenario (map, starts, seed, budget) and the shared belief: no
-randomness is needed.
+With the map known it plans once: viewpoints whose 3x3 windows cover every cell a robot can
+sense, routed over the robots to minimise the longest route (:mod:`swarm.core.routing`, shared
+with binswarm), then trimmed to the step budget when the routes do not fit; each robot follows
+its route under the chain's legality rules. An achievable plan, so the true limit of any planner
+lies between it and the naive bound. The full account: docs/planners.md#oracle.
 """
 
 from __future__ import annotations

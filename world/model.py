@@ -122,7 +122,7 @@ class World:
                         changed = True
             for i, cell in list(nxt.items()):
                 j = at.get(cell)  # the robot standing on the cell i goes to (cells are distinct)
-                if j is not None and i < j and nxt[j] == cur[i] and cell != nxt[j]:
+                if j is not None and i < j and nxt[j] == cur[i]:
                     nxt[i], nxt[j] = cur[i], cur[j]
                     refused.extend([(i, "swap"), (j, "swap")])
                     changed = True

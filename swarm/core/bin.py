@@ -37,12 +37,6 @@ import numpy as np
 
 Scheme = Literal["exact", "euler"]
 
-#: Lateral neighbour offsets (dr, dc) and their distances, in a fixed order.
-NEIGHBOUR_OFFSETS: tuple[tuple[int, int], ...] = (
-    (-1, -1), (-1, 0), (-1, 1), (0, -1), (0, 1), (1, -1), (1, 0), (1, 1),
-)
-
-
 @dataclass(frozen=True)
 class BinParams:
     """Constants of eqs. (4)-(6) (the paper's values) and the integration choice: BIN ``time``
@@ -62,11 +56,6 @@ class BinParams:
             raise ValueError(f"unknown BIN scheme {self.scheme!r}: expected 'exact' or 'euler'")
         if self.substeps < 1 or self.time < 0:
             raise ValueError("BIN time must be >= 0 and substeps >= 1")
-
-    @property
-    def weights(self) -> np.ndarray:
-        """W_ij for NEIGHBOUR_OFFSETS: alpha for edge neighbours, alpha/sqrt(2) for diagonals."""
-        return np.array([self.alpha / np.hypot(dr, dc) for dr, dc in NEIGHBOUR_OFFSETS])
 
 
 def external_input(searched: np.ndarray, obstacle: np.ndarray, C: float) -> np.ndarray:

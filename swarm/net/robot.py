@@ -219,7 +219,6 @@ class RobotProcess:
         self.chain = Chain(robot)
         self.config: P.RunConfig | None = None
         self.last_move: P.MoveMsg | None = None
-        self.skips = 0  # predecessors skipped
 
     # -- waiting ---------------------------------------------------------------------------
     def pump(self, ready, what: str, timeout: float | None = None, fail: bool = True):
@@ -381,7 +380,6 @@ class RobotProcess:
                              timeout=1.0)
         moves = {} if env is None or env.msg.step != step else {m.robot: m for m in env.msg.moves
                                                                  if m.robot in around}
-        self.skips += me - j
         log.warning("robot %d: step %d: went around %s in the decision chain", self.robot, step, around)
         kept = [r for r in around if r in moves]
         return token_around(step, order, held, around, moves, shape, lo, hi), around, kept

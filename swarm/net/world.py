@@ -32,7 +32,7 @@ import zenoh
 
 from swarm.net import protocol as P
 from swarm.core.belief import Belief
-from swarm.core.geometry import heading_of
+from swarm.core.geometry import last_heading, window_slices
 from swarm.planners.config import PlannerConfig, config_to_dict
 from swarm.core.result import RunResult
 from world.scenario import Scenario
@@ -136,9 +136,8 @@ class WorldProcess:
         self.world.alive[:] = [i in self.present for i in range(self.n)]
         obs = {}
         for o in self.world.sense_all(self.step):
-            r0, r1 = max(o.cell[0] - 1, 0), min(o.cell[0] + 2, self.shape[0])
-            c0, c1 = max(o.cell[1] - 1, 0), min(o.cell[1] + 2, self.shape[1])
-            obs[o.robot] = P.ObservationMsg(o.robot, o.step, o.cell, (r0, r1, c0, c1),
+            rs, cs = window_slices(self.shape, o.cell)
+            obs[o.robot] = P.ObservationMsg(o.robot, o.step, o.cell, (rs.start, rs.stop, cs.start, cs.stop),
                                             [bool(x) for x in o.obstacles.ravel()], list(o.targets))
             if record:
                 self.belief.apply(o)
@@ -154,14 +153,7 @@ class WorldProcess:
 
     def headings(self) -> list[int]:
         """Each robot's heading of its last real move (-1: none yet), for resynchronising robots."""
-        out = []
-        for path in self.paths:
-            h = -1
-            for a, b in zip(path[:-1], path[1:]):
-                d = heading_of((b[0] - a[0], b[1] - a[1]))
-                h = h if d is None else d
-            out.append(h)
-        return out
+        return [-1 if (h := last_heading(p)) is None else h for p in self.paths]
 
     def publish_step(self, final: bool, refused: list[tuple[int, str]]) -> None:
         """Every robot's observation of the step (just before: a robot that has the event has
@@ -255,7 +247,7 @@ class WorldProcess:
     def result(self) -> RunResult:
         """The run result; a robot still absent at the end died at the step it went away."""
         grid = self.scenario.grid
-        died = {i: k for i, k in self.absent_since.items()}
+        died = dict(self.absent_since)
         paths = [p[: died[i] + 1] if i in died else p for i, p in enumerate(self.paths)]
         return RunResult(grid.source, grid.height, grid.width, self.algorithm, self.scenario.seed, self.scenario.steps,
                          paths, [(int(r), int(c)) for r, c in self.scenario.targets], int(self.world.found.sum()),

@@ -18,7 +18,8 @@ from pathlib import Path
 from swarm.net.faults import FaultSpecError, parse_fault
 from swarm.net.supervisor import Supervisor, new_run_id
 from swarm.planners import PlannerConfig, planner_class
-from tools.bench.options import BenchError, planner_config, require_distributed, resolve_algorithms
+from tools.bench.options import BenchError, require_distributed, resolve_algorithms
+from tools.commands import planner_config
 from tools.recording import read_recording
 from tools.replay import verify
 from world.scenario import build_scenario

@@ -14,8 +14,8 @@ import shlex
 import sys
 from typing import Sequence
 
-from swarm.planners import ALGORITHMS, REGISTRY, PlannerConfig, make_planner, planner_class
-from swarm.planners.config import OptionError, config_from_args
+from swarm.planners import ALGORITHMS, planner_class
+from swarm.planners.config import OptionError
 
 DEFAULT_OUT = "out/bench"
 DEFAULT_TRIALS = 50
@@ -97,18 +97,6 @@ def check_loadable(algorithms: Sequence[str]) -> None:
         except ImportError as e:
             raise AlgorithmUnavailable(f"algorithm {name!r} cannot be imported ({type(e).__name__}: {e}); "
                                        "choose others with --algorithms") from None
-
-
-def planner_config(args: argparse.Namespace) -> PlannerConfig:
-    """The algorithm options as a PlannerConfig; each ``--set`` planner is built once, so that a
-    bad knob is a usage error here rather than in a worker."""
-    config = config_from_args(args, tuple(REGISTRY))
-    for name in config.options:
-        try:
-            make_planner(name, config)
-        except (ValueError, TypeError) as e:
-            raise BenchError(f"--set: {e}") from None
-    return config
 
 
 def resolve_jobs(args: argparse.Namespace) -> int:

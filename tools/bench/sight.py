@@ -27,7 +27,8 @@ import numpy as np
 from swarm.core.belief import Belief
 from swarm.core.geometry import dilate
 from swarm.planners import Decision, DecisionContext, Planner, PlannerConfig, make_planner
-from tools.bench.options import BenchError, check_loadable, check_trials, planner_config, resolve_jobs, typed_command
+from tools.bench.options import BenchError, check_loadable, check_trials, resolve_jobs, typed_command
+from tools.commands import planner_config
 from tools.bench.rows import resolve_rows, twin_groups
 from tools.bench.trials import progress, run_tasks, run_trials
 from tools.plots import pyplot

@@ -31,8 +31,8 @@ from swarm.core.result import RunResult
 from swarm.net.supervisor import LaunchError, Supervisor, new_run_id
 from swarm.planners import PlannerConfig
 from swarm.sim import simulate
-from tools.bench.options import (DEFAULT_SWARM_MAP, BenchError, int_list, planner_config, require_distributed,
-                                 resolve_algorithms)
+from tools.bench.options import DEFAULT_SWARM_MAP, BenchError, int_list, require_distributed, resolve_algorithms
+from tools.commands import planner_config
 from world.scenario import build_scenario
 
 log = logging.getLogger(__name__)
@@ -65,12 +65,6 @@ class SwarmRow:
     hops: float = NAN  # decision-chain hops per step (median): robots counted in
     chain_ms_per_hop: float = NAN
     failed: str | None = None  # the run's one-line reason, when it failed
-
-
-def in_process_step_ms(scenario, algorithm: str, config: PlannerConfig | None) -> float:
-    stamps: list[float] = []
-    simulate(scenario, algorithm, config, on_step=lambda k, c: stamps.append(time.perf_counter()))
-    return float(np.median(np.diff(stamps))) * 1e3 if len(stamps) > 1 else float("nan")
 
 
 def in_process(scenario, algorithm: str, config: PlannerConfig | None) -> tuple[float, RunResult]:

@@ -40,8 +40,9 @@ import numpy as np
 from swarm.core.metrics import aggregate
 from swarm.planners import ALGORITHMS
 from swarm.planners.oracle import naive_bound
-from tools.bench.options import (EXTEND, BenchError, check_loadable, check_trials, jsonable_args, planner_config,
-                                 resolve_algorithms, resolve_jobs, typed_command)
+from tools.bench.options import (EXTEND, BenchError, check_loadable, check_trials, jsonable_args, resolve_algorithms,
+                                 resolve_jobs, typed_command)
+from tools.commands import planner_config
 from tools.bench.rows import MAP_SEED_BASE, Row, resolve_rows, twin_groups
 from tools.bench.trials import progress, run_batch, run_tasks
 from tools.paper import PAPER_ALGORITHMS, TABLE3_SETUP, TABLE4_SETUP, paper_result

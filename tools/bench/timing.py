@@ -35,8 +35,9 @@ from typing import Sequence
 
 import numpy as np
 
-from tools.bench.options import (BenchError, check_loadable, grid_list, int_list, jsonable_args, planner_config,
-                                 resolve_algorithms, typed_command)
+from tools.bench.options import (BenchError, check_loadable, grid_list, int_list, jsonable_args, resolve_algorithms,
+                                 typed_command)
+from tools.commands import planner_config
 from tools.bench.rows import MAP_SEED_BASE
 from tools.bench.trials import grid_of, progress, timed_run
 from tools.paper import PAPER_DECISION_MS

@@ -9,8 +9,9 @@ import pytest
 
 from swarm.planners import ALGORITHMS
 from swarm.planners.config import OptionError, add_algorithm_arguments
-from tools.bench.options import (BenchError, grid_list, int_list, planner_config, require_distributed,
-                                 resolve_algorithms, resolve_jobs, typed_command)
+from tools.bench.options import (BenchError, grid_list, int_list, require_distributed, resolve_algorithms, resolve_jobs,
+                                 typed_command)
+from tools.commands import planner_config
 
 
 def test_resolve_algorithms():

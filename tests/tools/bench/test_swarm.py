@@ -25,8 +25,8 @@ def test_swarm_bench_measures_a_real_swarm(tmp_path, capsys):
         assert 0 < float(r["rss_median_mb"]) <= float(r["rss_max_mb"]) < 2000
         assert float(r["chain_hops"]) == float(r["robots"]) and float(r["chain_ms_per_hop"]) > 0
         assert float(r["wall_ms_per_step"]) > 0 and r["failed"] == "" and r["deadline_s"] == "1"
-        for k in ("rx_bytes_per_robot_step", "rx_msgs_per_robot_step"):  # when the robots report them
-            assert r[k] == "" or float(r[k]) > 0
+        # every robot hears the step's observations, the step event and (but the first) its token
+        assert float(r["rx_bytes_per_robot_step"]) > 0 and 2 <= float(r["rx_msgs_per_robot_step"]) <= 4
     assert "same paths" in out and "CPU ms/step" in out
     md = (tmp_path / "proposed" / "swarm.md").read_text()
     assert "| 2 |" in md and "| 3 |" in md and "CPU per step" in md and "robot peak RSS" in md

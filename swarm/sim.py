@@ -15,7 +15,8 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from swarm.core.belief import Belief, Observation
-from swarm.core.cooperation import Token, decision_order
+from swarm.core.chains import Schedule, schedule
+from swarm.core.cooperation import Token
 from swarm.core.geometry import heading_of, window_slices
 from swarm.planners import DecisionContext, Planner, PlannerConfig, make_planner, take_turn
 from swarm.core.result import RunResult
@@ -41,6 +42,7 @@ class StepRecord:
     step: int
     order: list[int]
     planned: dict[int, tuple[tuple[int, int], ...]]
+    hops: int = 0  # the critical path of the step's decisions, in robots (the single chain: all)
 
 
 @dataclass
@@ -95,9 +97,15 @@ def share(robots: Iterable[RobotState], observations: list[Observation]) -> None
 
 def decide_step(planner: Planner, robots: list[RobotState], positions: np.ndarray, step: int,
                 seed: int, alive: np.ndarray | None = None, budget: int | None = None,
-                observer: Observer = NO_OBSERVER) -> tuple[Token, dict[int, tuple[int, int]]]:
-    """Algorithm 4 for one step: the order, then each robot's turn with the token."""
-    order = decision_order(positions, seed, step, alive)
+                observer: Observer = NO_OBSERVER) -> tuple[Token, dict[int, tuple[int, int]], Schedule]:
+    """Algorithm 4 for one step: the order, then each robot's turn with the token.
+
+    With local chains (the planner's :meth:`~swarm.planners.Planner.separation`) the order is the
+    schedule's: the single chain that the concurrent waves of `swarm launch` are equivalent to
+    (swarm.core.chains), so one token down it gives their paths.
+    """
+    sched = schedule(positions, seed, step, alive, planner.separation())
+    order = sched.order
     token = Token(step, order)
     for rid in order:
         state = robots[rid]
@@ -106,7 +114,7 @@ def decide_step(planner: Planner, robots: list[RobotState], positions: np.ndarra
         decision = take_turn(planner, ctx, token)
         observer.end(TURN, step, rid)
         state.planned = decision.path
-    return token, dict(token.decided)
+    return token, dict(token.decided), sched
 
 
 def bind_ground_truth(planner: Planner, scenario: Scenario) -> None:
@@ -157,10 +165,10 @@ def simulate(scenario: Scenario, algorithm: str = "proposed", config: PlannerCon
             break
         positions = world.positions.copy()
         observer.start(DECISIONS, step)
-        token, proposed = decide_step(planner, robots, positions, step, scenario.seed, budget=scenario.steps,
-                                      observer=observer)
+        token, proposed, sched = decide_step(planner, robots, positions, step, scenario.seed, budget=scenario.steps,
+                                             observer=observer)
         observer.end(DECISIONS, step)
-        records.append(StepRecord(step, token.order, {i: robots[i].planned for i in token.order}))
+        records.append(StepRecord(step, token.order, {i: robots[i].planned for i in token.order}, sched.hops))
         arb = world.arbitrate(proposed)
         for rid, reason in arb.refused:
             log.warning("step %d: move of robot %d refused (%s)", step, rid, reason)

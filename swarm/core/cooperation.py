@@ -77,6 +77,7 @@ class Token:
     vbin_Q: np.ndarray | None = None
     vbin_searched: np.ndarray | None = None
     extra: dict[str, Any] = field(default_factory=dict)  # planner-specific (e.g. frontier goals)
+    last_path: int = field(default=0, repr=False, compare=False)  # length of the path recorded last
     # Lookups kept in step with ``decided`` and ``planned`` (not sent: a received token rebuilds
     # them once), so a turn costs O(1) in the robots before it, not a pass over all of them.
     _taken: "_Taken | None" = field(default=None, repr=False, compare=False)
@@ -207,3 +208,4 @@ def record_decision(token: Token, robot: int, next_cell: Cell, path: tuple[Cell,
         taken.add(next_cell)
         taken.count = len(token.decided)
     token.planned.extend(path)
+    token.last_path = len(path)

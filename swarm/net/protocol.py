@@ -126,6 +126,12 @@ def key_token(run: str, robot: int | str = "*") -> str:
     return f"{root(run)}/robot/{robot}/token"
 
 
+def key_part(run: str, sender: int | str = "*", to: int | str = "*") -> str:
+    """Robot -> robot, local chains: what ``sender``'s decision wrote into the token
+    (:class:`PartMsg`), for ``to``, a robot that waits for it. On the sender's own keys."""
+    return f"{root(run)}/robot/{sender}/part/{to}"
+
+
 def key_move(run: str, robot: int | str = "*") -> str:
     """Robot -> world: its chosen next cell and planned path."""
     return f"{root(run)}/robot/{robot}/move"
@@ -160,6 +166,8 @@ def owner_of_key(run: str, key: str) -> str | None:
     parts = key[len(prefix):].split("/")
     if parts[0] == "world":
         return "world"
+    if parts[0] == "robot" and len(parts) == 4 and parts[1].isdigit() and parts[2] == "part" and parts[3].isdigit():
+        return role_of_robot(int(parts[1]))
     if parts[0] == "robot" and len(parts) == 3 and parts[1].isdigit():
         if parts[2] == "token":
             return "*robot"  # any robot may hand the token to this one
@@ -357,6 +365,43 @@ class TokenMsg(Message):
             limits.check_grid("vbin_searched", self.vbin_searched, None)
 
 
+class PartMsg(Message, omit_defaults=True):
+    """Local chains (swarm.core.chains.Part): what ``robot``'s decision of ``step`` wrote into the
+    token, for ``to``, a later robot within the separation. ``q``/``swept``: the VBIN patch
+    ``rows`` x ``cols`` (half-open), float64 and packed bools; none for a planner without a VBIN."""
+
+    KIND: ClassVar[str] = "part"
+    robot: NonNeg
+    step: NonNeg
+    to: NonNeg
+    cell: MapCell  # its next cell
+    path: _upto(64, Cell)
+    rows: tuple[NonNeg, NonNeg] = (0, 0)
+    cols: tuple[NonNeg, NonNeg] = (0, 0)
+    q: bytes | None = None
+    swept: bytes | None = None
+
+    def check(self, limits: Limits) -> None:
+        limits.check_robot_step(self.robot, self.step)
+        limits.check_robots("to", (self.to,))
+        limits.check_cells("cell", (self.cell,))
+        limits.check_cells("path", self.path, slack=8)
+        if (self.q is None) != (self.swept is None):
+            raise ProtocolError("part: both VBIN parts or none")
+        if self.q is None:
+            return
+        (r0, r1), (c0, c1) = self.rows, self.cols
+        if not (r0 < r1 and c0 < c1):
+            raise ProtocolError("part: an empty patch")
+        if limits.shape is not None and (r1 > limits.shape[0] or c1 > limits.shape[1]):
+            raise ProtocolError(f"part: patch outside the {limits.shape[0]}x{limits.shape[1]} map")
+        Limits(self.patch_shape()).check_grid("q", self.q, 8)
+        Limits(self.patch_shape()).check_grid("swept", self.swept, None)
+
+    def patch_shape(self) -> tuple[int, int]:
+        return self.rows[1] - self.rows[0], self.cols[1] - self.cols[0]
+
+
 class MoveMsg(Message, omit_defaults=True):
     """A robot's chosen next cell and planned path. Empty ``timing``, ``around`` and ``kept`` are
     left off the wire and read back empty: a move that went around no one carries neither."""
@@ -493,8 +538,9 @@ class DoneMsg(Message):
     timing: _upto(1_000_000, dict[str, Finite]) = []
 
 
-MESSAGES: dict[str, type[Message]] = {m.KIND: m for m in (RunConfig, SenseRequest, ObservationMsg, TokenMsg, MoveMsg,
-                                                           StepMsg, SensedMsg, MovesMsg, HeldMsg, StateMsg, DoneMsg)}
+MESSAGES: dict[str, type[Message]] = {m.KIND: m for m in (RunConfig, SenseRequest, ObservationMsg, TokenMsg, PartMsg,
+                                                           MoveMsg, StepMsg, SensedMsg, MovesMsg, HeldMsg, StateMsg,
+                                                           DoneMsg)}
 
 
 # ------------------------------------------------------------------------------ envelope

@@ -23,7 +23,8 @@ import zenoh
 from swarm.net import protocol as P
 from swarm.core.belief import Belief, Observation
 from swarm.core.bin import BinParams
-from swarm.core.cooperation import Token, decision_order, record_decision
+from swarm.core.chains import Part, Schedule, part_of, schedule, token_from_parts
+from swarm.core.cooperation import Token, record_decision
 from swarm.core.geometry import heading_of
 from swarm.planners import DecisionContext, make_planner, take_turn
 from swarm.planners.config import config_from_dict
@@ -56,6 +57,35 @@ def token_from_msg(msg: P.TokenMsg, shape: tuple[int, int], lo: float, hi: float
                  None if msg.vbin_q is None else P.unpack_float_grid(msg.vbin_q, shape, lo, hi),
                  None if msg.vbin_searched is None else P.unpack_bool_grid(msg.vbin_searched, shape),
                  dict(msg.extra))
+
+
+def part_to_msg(part: Part, step: int, to: int) -> P.PartMsg:
+    if part.q is None or part.swept is None:
+        return P.PartMsg(part.robot, step, to, part.cell, list(part.path))
+    return P.PartMsg(part.robot, step, to, part.cell, list(part.path), part.rows, part.cols,
+                     P.pack_float_grid(part.q), P.pack_bool_grid(part.swept))
+
+
+def part_from_msg(msg: P.PartMsg, lo: float, hi: float) -> Part:
+    if msg.q is None or msg.swept is None:
+        return Part(msg.robot, tuple(msg.cell), tuple(msg.path))
+    shape = msg.patch_shape()
+    return Part(msg.robot, tuple(msg.cell), tuple(msg.path), tuple(msg.rows), tuple(msg.cols),
+                P.unpack_float_grid(msg.q, shape, lo, hi), P.unpack_bool_grid(msg.swept, shape))
+
+
+def token_of_parts(step: int, sched: Schedule, robot: int, belief: Belief, vbin: bool, parts: dict[int, P.PartMsg],
+                   around: list[int], moves: dict[int, P.MoveMsg], lo: float, hi: float) -> Token:
+    """Local chains: the token ``robot`` plans on, from its own BIN and its parents' ``parts``
+    (schedule order) but those it went ``around``, whose ``moves`` (if any) it keeps clear of.
+    `swarm replay --verify` rebuilds it the same way."""
+    got = [part_from_msg(parts[p], lo, hi) for p in sched.parents[robot] if p not in around]
+    token = token_from_parts(step, sched.order, belief, got, vbin)
+    for p in around:
+        move = moves.get(p)
+        if move is not None:
+            record_decision(token, p, move.cell, tuple(move.path))
+    return token
 
 
 def token_around(step: int, order: list[int], held: P.TokenMsg | None, skipped: list[int],
@@ -91,6 +121,7 @@ class Mailbox:
     steps: dict[int, P.StepMsg] = field(default_factory=dict)
     sensed: dict[int, P.SensedMsg] = field(default_factory=dict)  # step -> every robot's observation
     tokens: dict[tuple[int, int], P.TokenMsg] = field(default_factory=dict)  # (step, to) -> token
+    parts: dict[tuple[int, int], P.PartMsg] = field(default_factory=dict)  # (step, sender) -> part for us
     present: set[str] = field(default_factory=set)  # roles whose liveliness token is up
     left: set[str] = field(default_factory=set)  # roles whose token was up and has gone
     done: P.DoneMsg | None = None
@@ -118,6 +149,8 @@ class Mailbox:
             self.sensed[msg.step] = msg
         elif isinstance(msg, P.TokenMsg):
             self.tokens[(msg.step, msg.to)] = msg
+        elif isinstance(msg, P.PartMsg):
+            self.parts.setdefault((msg.step, msg.robot), msg)
         elif isinstance(msg, P.DoneMsg):
             self.done = msg
 
@@ -133,6 +166,8 @@ class Mailbox:
             del self.sensed[k]
         for k in [k for k in self.tokens if k[0] < step]:
             del self.tokens[k]
+        for k in [k for k in self.parts if k[0] < step]:
+            del self.parts[k]
 
 
 class Chain:
@@ -338,6 +373,48 @@ class RobotProcess:
                 ask_at = max(ask_at, time.monotonic() + 0.01)
             self.take_one(min(max(ask_at - time.monotonic(), 0.001), 0.1))  # any inbox item wakes it up
 
+    def parts_for(self, step: int, sched: Schedule, belief: Belief, vbin: bool, lo: float, hi: float,
+                  wait_s: float) -> tuple[Token, list[int], list[int]]:
+        """Local chains: (the token this robot plans on, the parents it went around, those of them
+        whose moves it kept clear of). It waits for a part from each parent; a parent is gone
+        around when its liveliness went, or when it made its move (the world has it) and its part
+        has not come ``MOVED_GRACE`` wait_s later, or after ``HOLD_BOUND`` wait_s, or when the world
+        moved on to the next step. A parent that is alive and has not moved is waiting for its
+        own parents or deciding: it is waited for (the world's deadline bounds it)."""
+        parents = sched.parents[self.robot]
+        t0 = time.monotonic()
+        check_at = t0 + wait_s
+        around: set[int] = set()
+        moved_at: dict[int, float] = {}
+        while True:
+            missing = [p for p in parents if (step, p) not in self.mail.parts and p not in around]
+            if not missing:
+                break
+            if self.mail.latest_step(step + 1) is not None or time.monotonic() - t0 > HOLD_BOUND * wait_s:
+                around.update(missing)
+                break
+            around.update(p for p in missing if self.mail.gone(p))
+            now = time.monotonic()
+            if now >= check_at:
+                made = self.moves_made(step)
+                for p in missing:
+                    if p in made:
+                        moved_at.setdefault(p, now)
+                around.update(p for p in missing if p in moved_at and now - moved_at[p] >= MOVED_GRACE * wait_s)
+                check_at = now + (MOVED_GRACE if moved_at else 1.0) * wait_s
+            self.take_one(min(max(check_at - time.monotonic(), 0.001), 0.1))  # any inbox item wakes it up
+        gone_around = [p for p in parents if p in around]
+        moves: dict[int, P.MoveMsg] = {}
+        if gone_around:
+            log.warning("robot %d: step %d: went around %s (no part from them)", self.robot, step, gone_around)
+            env = self.bus.query(P.key_moves_query(self.bus.run), P.SenseRequest(self.robot, step), P.MovesMsg,
+                                 timeout=1.0)
+            if env is not None and env.msg.step == step:
+                moves = {m.robot: m for m in env.msg.moves if m.robot in around}
+        parts = {p: self.mail.parts[(step, p)] for p in parents if p not in around}
+        token = token_of_parts(step, sched, self.robot, belief, vbin, parts, gone_around, moves, lo, hi)
+        return token, gone_around, [p for p in gone_around if p in moves]
+
     def moves_made(self, step: int) -> set[int]:
         """The robots whose move of ``step`` the world has (empty when it does not answer, or is
         at another step)."""
@@ -392,16 +469,30 @@ class RobotProcess:
         log.warning("robot %d: resynchronised at step %d", self.robot, step)
         return resynced(st, self.robot, shape, config.bin)
 
-    def send_token(self, token: Token, succ: int, shape) -> None:
+    def faulted(self, step: int, to: list[int]) -> bool:
+        """Fault injection on what this robot hands on at ``step``: True when it is dropped (one
+        draw a step), after the injected delay otherwise."""
         f = self.faults
-        if f.drop_token > 0 and rng_for(int(self.config.seed), token.step, self.robot, Purpose.FAULT).random() < f.drop_token:
-            log.warning("robot %d: step %d: fault injection dropped the token to robot %d", self.robot, token.step, succ)
-            return
+        if f.drop_token > 0 and rng_for(int(self.config.seed), step, self.robot, Purpose.FAULT).random() < f.drop_token:
+            log.warning("robot %d: step %d: fault injection dropped the token to robot(s) %s", self.robot, step, to)
+            return True
         if f.delay_token_ms > 0:
             time.sleep(f.delay_token_ms / 1e3)
+        return False
+
+    def send_token(self, token: Token, succ: int, shape) -> None:
+        if self.faulted(token.step, [succ]):
+            return
         msg = token_to_msg(token, succ, shape)
         self.bus.publish(P.key_token(self.bus.run, succ), msg)
         self.chain.handed_on(msg)
+
+    def send_parts(self, part: Part, step: int, children: list[int]) -> None:
+        """Local chains: this decision's part to each robot that waits for it."""
+        if not children or self.faulted(step, children):
+            return
+        for c in children:
+            self.bus.publish(P.key_part(self.bus.run, self.robot, c), part_to_msg(part, step, c))
 
     # -- the run ---------------------------------------------------------------------------
     def run(self) -> int:
@@ -421,6 +512,11 @@ class RobotProcess:
         self.bus.subscribe(P.key_sensed(run), P.SensedMsg)
         self.bus.subscribe(P.key_done(run), P.DoneMsg)
         self.bus.subscribe(P.key_token(run, self.robot), P.TokenMsg, on=self.on_token)
+        separation = planner.separation()  # None: the single chain
+        reach = planner.token_reach() if separation is not None else None
+        vbin_radius = None if reach is None else reach.patch
+        if separation is not None:
+            self.bus.subscribe(P.key_part(run, "*", self.robot), P.PartMsg)
         self.bus.serve(P.key_held(run, self.robot), self.on_held)
         self.bus.declare_alive(P.role_of_robot(self.robot))
         rx_before = self.bus.received()
@@ -475,8 +571,12 @@ class RobotProcess:
                 belief.update_bin()
             prev_cell = here
             t_merged = time.perf_counter()
-            order = decision_order(positions, cfg.seed, k, alive)
-            token, around, kept = self.token_for(k, order, shape, lo, hi, wait_s)
+            sched = schedule(positions, cfg.seed, k, alive, separation)
+            order = sched.order
+            if separation is None:
+                token, around, kept = self.token_for(k, order, shape, lo, hi, wait_s)
+            else:
+                token, around, kept = self.parts_for(k, sched, belief, vbin_radius is not None, lo, hi, wait_s)
             t0 = time.perf_counter()
             ctx = DecisionContext(self.robot, k, cfg.seed, positions, belief, heading, memory, cfg.steps)
             decision = take_turn(planner, ctx, token)
@@ -490,9 +590,10 @@ class RobotProcess:
             self.last_move = P.MoveMsg(self.robot, k, decision.next_cell(here), list(decision.path), timing,
                                        around, kept)
             self.bus.publish(P.key_move(run, self.robot), self.last_move)
-            me = order.index(self.robot)
-            if me + 1 < len(order):
-                self.send_token(token, order[me + 1], shape)
+            if separation is not None:
+                self.send_parts(part_of(token, self.robot, here, vbin_radius), k, sched.children[self.robot])
+            elif sched.children[self.robot]:
+                self.send_token(token, sched.children[self.robot][0], shape)
             self.mail.forget_before(k + 1)
             self.chain.forget_before(k - 1)  # a peer may still ask about this step and the one before
             step = k + 1

@@ -7,7 +7,7 @@ from __future__ import annotations
 
 from importlib import import_module
 
-from swarm.planners.base import Decision, DecisionContext, Planner, take_turn
+from swarm.planners.base import Decision, DecisionContext, Planner, check_chains, take_turn
 from swarm.planners.config import PlannerConfig
 
 #: name -> "module:Class"; modules import lazily so a broken optional planner cannot break others.
@@ -36,8 +36,11 @@ def planner_class(name: str) -> type[Planner]:
 
 
 def make_planner(name: str, config: PlannerConfig | None = None) -> Planner:
-    return planner_class(name)(config)
+    """The planner ``name`` for ``config``; OptionError when ``config.chains`` is one it lacks."""
+    planner = planner_class(name)(config)
+    check_chains(planner)
+    return planner
 
 
 __all__ = ["ALGORITHMS", "Decision", "DecisionContext", "Planner", "PlannerConfig", "REGISTRY",
-           "UnknownAlgorithm", "make_planner", "planner_class", "take_turn"]
+           "UnknownAlgorithm", "check_chains", "make_planner", "planner_class", "take_turn"]

@@ -15,10 +15,11 @@ from typing import Any, ClassVar
 import numpy as np
 
 from swarm.core.belief import Belief
+from swarm.core.chains import Reach
 from swarm.core.cooperation import Cell, Token, legal_moves, record_decision
 from swarm.core.geometry import DIRECTIONS
 from swarm.core.rng import Purpose, rng_for
-from swarm.planners.config import PlannerConfig
+from swarm.planners.config import OptionError, PlannerConfig
 
 
 @dataclass
@@ -81,12 +82,39 @@ class Planner(ABC):
         swarm) with the run's true obstacle grid ((H, W) bool), the robots' start cells ((N, 2)),
         the seed and the step budget. A no-op: only planners with ``reads_ground_truth`` use it."""
 
+    def token_reach(self) -> Reach | None:
+        """How far one decision writes and reads the token (swarm.core.chains), or None when it
+        may read anything in it (goals or plans of robots anywhere): then it has only the
+        single chain."""
+        return None
+
+    def separation(self) -> int | None:
+        """The distance beyond which robots decide at once under ``--chains local`` (None: the
+        single chain, the paper's, or what this planner needs). Checked by :func:`check_chains`."""
+        if self.config.chains != "local":
+            return None
+        reach = self.token_reach()
+        return None if reach is None else reach.separation
+
     def begin_step(self, token: Token, ctx: DecisionContext) -> None:
         """Called by the first robot of a step's order, before it decides."""
 
     @abstractmethod
     def decide(self, ctx: DecisionContext, token: Token, legal: np.ndarray) -> Decision:
         """Choose a legal heading (``legal[d]``) or None when nothing is legal; may update token."""
+
+
+#: The reach of a planner that reads nothing in the token but the move rules: it writes its next
+#: cell, and the cells next to it are what it reads (:func:`swarm.core.cooperation.legal_moves`).
+MOVE_RULES_ONLY = Reach(1, 1)
+
+
+def check_chains(planner: Planner) -> None:
+    """``--chains local`` with a planner that reads the whole token is a user error (one line)."""
+    if planner.config.chains == "local" and planner.token_reach() is None:
+        raise OptionError(f"--chains local: {planner.name} reads the whole token (goals or plans of robots "
+                          "anywhere), so it has only the single chain; local chains work with proposed, bin, "
+                          "dmpc and random")
 
 
 class IllegalDecision(RuntimeError):

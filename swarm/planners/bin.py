@@ -8,14 +8,18 @@ from __future__ import annotations
 
 import numpy as np
 
+from swarm.core.chains import Reach
 from swarm.core.cooperation import Token
 from swarm.core.geometry import DIRECTIONS
-from swarm.planners.base import Decision, DecisionContext, Planner, choose
+from swarm.planners.base import MOVE_RULES_ONLY, Decision, DecisionContext, Planner, choose
 from swarm.core.rng import Purpose
 
 
 class BinPlanner(Planner):
     name = "bin"
+
+    def token_reach(self) -> Reach:
+        return MOVE_RULES_ONLY  # it plans on its own BIN; the token only through the move rules
 
     def decide(self, ctx: DecisionContext, token: Token, legal: np.ndarray) -> Decision:
         Q = ctx.belief.Q

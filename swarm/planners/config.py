@@ -18,6 +18,7 @@ from typing import Any, TypeVar
 import msgspec
 
 from swarm.core.bin import BinParams
+from swarm.core.chains import CHAIN_MODES
 from swarm.core.dmpc import DmpcParams
 
 T = TypeVar("T")
@@ -34,6 +35,13 @@ class PlannerConfig:
     bin: BinParams = field(default_factory=BinParams)
     dmpc: DmpcParams = field(default_factory=DmpcParams)
     options: dict[str, Any] = field(default_factory=dict)  # planner name -> its knobs (``--set``)
+    #: ``single``: the paper's one decision chain; ``local``: waves of robots that cannot influence
+    #: each other decide at once (swarm.core.chains)
+    chains: str = "single"
+
+    def __post_init__(self) -> None:
+        if self.chains not in CHAIN_MODES:
+            raise OptionError(f"chains: expected one of {', '.join(CHAIN_MODES)}, got {self.chains!r}")
 
 
 def convert(value: Any, cls: type[T], what: str) -> T:
@@ -64,7 +72,10 @@ def parse_options(cls: type[T], planner: str, options: dict[str, Any]) -> T:
 
 def config_to_dict(config: PlannerConfig) -> dict[str, Any]:
     """A msgpack/JSON-friendly form (sent to robots, stored in recordings)."""
-    return {"bin": asdict(config.bin), "dmpc": asdict(config.dmpc), "options": dict(config.options)}
+    out = {"bin": asdict(config.bin), "dmpc": asdict(config.dmpc), "options": dict(config.options)}
+    if config.chains != "single":  # left off for the paper's chain: older readers and records agree
+        out["chains"] = config.chains
+    return out
 
 
 def config_from_dict(d: dict[str, Any]) -> PlannerConfig:
@@ -74,8 +85,11 @@ def config_from_dict(d: dict[str, Any]) -> PlannerConfig:
     options = d.get("options", {})
     if not isinstance(options, dict) or not all(isinstance(v, dict) for v in options.values()):
         raise OptionError("configuration: options must map planner names to mappings")
+    chains = d.get("chains", "single")
+    if not isinstance(chains, str):
+        raise OptionError(f"chains: expected a string, got {type(chains).__name__}")
     return PlannerConfig(convert(d.get("bin", {}), BinParams, "bin"), convert(d.get("dmpc", {}), DmpcParams, "dmpc"),
-                         dict(options))
+                         dict(options), chains)
 
 
 def add_algorithm_arguments(p: argparse.ArgumentParser) -> None:
@@ -93,6 +107,10 @@ def add_algorithm_arguments(p: argparse.ArgumentParser) -> None:
     a.add_argument("--set", action="append", default=[], metavar="PLANNER.KEY=VALUE", dest="planner_options",
                    help="a planner's knob, repeatable, e.g. binswarm.replan_every=10 or frontier.beta=0.3 "
                         "(the fields of each planner's Params dataclass in swarm/planners/)")
+    a.add_argument("--chains", choices=CHAIN_MODES, default="single",
+                   help="single: the paper's one decision chain down all robots (default); local: robots too far "
+                        "apart to influence each other decide at once, in waves (proposed with the local VBIN, "
+                        "bin, dmpc, random; the same paths in sim and launch)")
 
 
 def config_from_args(args: argparse.Namespace, planners: tuple[str, ...]) -> PlannerConfig:
@@ -103,7 +121,8 @@ def config_from_args(args: argparse.Namespace, planners: tuple[str, ...]) -> Pla
         dmpc = DmpcParams(horizon=args.horizon, beta1=args.beta1, beta2=args.beta2, q_max=bin_params.B)
     except ValueError as e:
         raise OptionError(str(e)) from None
-    return PlannerConfig(bin=bin_params, dmpc=dmpc, options=planner_options(args.planner_options, planners))
+    return PlannerConfig(bin=bin_params, dmpc=dmpc, options=planner_options(args.planner_options, planners),
+                         chains=getattr(args, "chains", "single"))
 
 
 def planner_options(items: list[str], planners: tuple[str, ...]) -> dict[str, dict[str, Any]]:

@@ -13,6 +13,7 @@ from typing import Any
 import numpy as np
 
 from swarm.core.bin import BinParams, reach
+from swarm.core.chains import Reach
 from swarm.core.cooperation import Token, start_vbin, update_vbin
 from swarm.core.dmpc import DmpcParams, plan
 from swarm.planners.base import Decision, DecisionContext, Planner
@@ -67,9 +68,11 @@ class ProposedParams:
     def from_options(cls, options: dict[str, Any]) -> "ProposedParams":
         return parse_options(cls, "proposed", options)
 
-    def radius(self, dmpc: DmpcParams, bin_params: BinParams) -> int | None:
-        """The local VBIN's patch radius, or None for the literal whole-grid VBIN."""
-        if self.vbin == "literal":
+    def radius(self, dmpc: DmpcParams, bin_params: BinParams, chains: str = "single") -> int | None:
+        """The local VBIN's patch radius, or None for the literal whole-grid VBIN. Local chains
+        always use the local VBIN: the literal one writes the whole grid, so every decision would
+        reach every later robot."""
+        if self.vbin == "literal" and chains != "local":
             return None
         return self.vbin_radius or dmpc.horizon + 1 + reach(bin_params)
 
@@ -81,7 +84,16 @@ class ProposedPlanner(Planner):
         super().__init__(config)
         self.params = ProposedParams.from_options(self.config.options)
         # every robot's belief integrates with the run's BIN parameters (config.bin)
-        self.vbin_radius = self.params.radius(self.config.dmpc, self.config.bin)
+        self.vbin_radius = self.params.radius(self.config.dmpc, self.config.bin, self.config.chains)
+
+    def token_reach(self) -> Reach | None:
+        """With the local VBIN: it writes the integrated patch and the swept windows of its path
+        (L + 1 from it, should ``vbin_radius`` be set smaller), and reads the patch's frame,
+        :func:`swarm.core.bin.reach` further (its DMPC reads less)."""
+        if self.vbin_radius is None:
+            return None
+        write = max(self.vbin_radius, self.config.dmpc.horizon + 1)
+        return Reach(write, write + reach(self.config.bin), vbin=True)
 
     def begin_step(self, token: Token, ctx: DecisionContext) -> None:
         start_vbin(token, ctx.belief)

@@ -61,7 +61,7 @@ def test_later_robots_follow_the_plan_in_the_token():
     for state in robots:  # every robot has sensed its start window
         for r, c in scenario.starts:
             state.belief.searched[max(r - 1, 0):r + 2, max(c - 1, 0):c + 2] = True
-    token, _ = decide_step(planner, robots, np.asarray(scenario.starts), 0, 0, budget=45)
+    token, _, _ = decide_step(planner, robots, np.asarray(scenario.starts), 0, 0, budget=45)
     sent = RoutePlan.from_msg(token.extra[PLAN_KEY], 3, (20 + 2) * (20 + 2))
     assert sent is not None and sent.step == 0
     assert all(state.memory[MEMORY_KEY]["plan"] == sent for state in robots)
@@ -201,7 +201,7 @@ def test_an_absent_robot_gets_no_viewpoints():
     planner = make_planner("binswarm")
     robots = [RobotState(i, Belief.empty(scenario.grid.obstacles.shape)) for i in range(3)]
     alive = np.array([True, False, True])
-    token, _ = decide_step(planner, robots, np.asarray(scenario.starts), 0, 0, alive=alive, budget=1000)
+    token, _, _ = decide_step(planner, robots, np.asarray(scenario.starts), 0, 0, alive=alive, budget=1000)
     plan = RoutePlan.from_msg(token.extra[PLAN_KEY], 3, 22 * 22)
     assert plan.routes[1] == () and plan.routes[0] and plan.routes[2]
     geo = Geometry(robots[0].belief.obstacle, np.asarray(scenario.starts)[[0, 2]], robots[0].belief.searched)

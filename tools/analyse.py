@@ -17,7 +17,8 @@ and rebuilds from that, without trusting any result the run wrote:
 * **timing** per step: the robots' own phase split (``MoveMsg.timing``: sense, exchange, token,
   decide, in ms; the slowest robot per phase, as the world reports it) and, from the recorder's
   log times, the time from a step event to the last move of that step and to the next event;
-* **bus accounting**: messages and bytes per key (every record, invalid ones too), how many did
+* **bus accounting**: messages and bytes per key (every record, invalid ones too; with
+  ``--chains local`` the parts, ``robot/K/part/J``, kind ``part``, among them), how many did
   not validate, and per sender the envelope ``seq`` numbers that are missing (gaps) or repeated
   (duplicates); an invalid envelope that is still the sender's counts in its sequence.
   Liveliness records carry no envelope and are left out.

@@ -18,7 +18,9 @@ topic                     schema                  content
                                                   recomputed exactly from the paths
                                                   (``swarm.sim.bin_snapshots_from_paths``)
 ``/robot<K>/vbin``        foxglove.Grid           per token: ``activity`` (float32), the virtual BIN
-                                                  robot K received from its predecessor
+                                                  robot K received from its predecessor (none under
+                                                  ``--chains local``: the robots hand on parts,
+                                                  ``robot/K/part/J``, VBIN patches, not a VBIN)
 ``/robots``               foxglove.SceneUpdate    per step: entity ``robot/<i>`` (sphere + label at
                                                   the robot's cell), ``plan/<i>`` (line strip of the
                                                   path it planned this step), ``trail/<i>`` (its

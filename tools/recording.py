@@ -6,12 +6,15 @@ before the tear is read) and a run recorded in several segments (read as one, in
 
 :class:`RunIndex` walks the records once. Every sample is decoded and validated (its signature
 too when the run has a secret); the valid ones are filed per step -- the step event, the
-observations per robot, the tokens per receiving robot, the moves per robot, the state the world
-served -- and the bus accounting is kept on the way. It reads both layouts a run may have: the
-observations in one message from the world (``world/sensed``) or, in recordings made before
-that, one per robot (``robot/K/obs``, and ``world/served/obs/K`` for those the world served); a
-token handed on (``robot/K/token``) or served by a robot that held it (``robot/K/served``): records and bytes per key, samples that did
-not validate, and per sender the envelope sequence numbers, so gaps and duplicates can be found.
+observations per robot, the tokens per receiving robot, under local decision chains the parts
+per (receiving robot, sender), the moves per robot, the state the world served -- and the bus
+accounting is kept on the way: records and bytes per key, samples that did not validate, and
+per sender the envelope sequence numbers, so gaps and duplicates can be found. It reads every
+layout a run may have: the observations in one message from the world (``world/sensed``) or, in
+recordings made before that, one per robot (``robot/K/obs``, and ``world/served/obs/K`` for
+those the world served); a token handed on (``robot/K/token``) or served by a robot that held it
+(``robot/K/served``); with ``--chains local``, instead of tokens, the part robot K's decision
+wrote for robot J, a robot that waited for it (``robot/K/part/J``, swarm.core.chains).
 """
 
 from __future__ import annotations
@@ -125,6 +128,7 @@ class StepIndex:
     event: Logged[P.StepMsg] | None = None
     observations: dict[int, P.ObservationMsg] = field(default_factory=dict)  # robot -> its observation
     tokens: dict[int, P.TokenMsg] = field(default_factory=dict)               # receiving robot -> token
+    parts: dict[tuple[int, int], P.PartMsg] = field(default_factory=dict)     # (to, sender) -> part (local chains)
     moves: dict[int, Logged[P.MoveMsg]] = field(default_factory=dict)         # robot -> its move, as it sent it
     served_moves: dict[int, P.MoveMsg] = field(default_factory=dict)          # robot -> its move, as the world served it
     state: P.StateMsg | None = None  # the state the world served to robots that resynchronised
@@ -141,6 +145,8 @@ class StepIndex:
             self.observations.setdefault(m.robot, m)
         elif isinstance(m, P.TokenMsg):
             self.tokens.setdefault(m.to, m)
+        elif isinstance(m, P.PartMsg):
+            self.parts.setdefault((m.to, m.robot), m)
         elif isinstance(m, P.HeldMsg):
             if m.token is not None:
                 self.tokens.setdefault(m.token.to, m.token)
@@ -154,7 +160,7 @@ class StepIndex:
 
 
 #: the messages that belong to one step (they carry ``step``)
-STEP_MESSAGES = (P.StepMsg, P.SensedMsg, P.ObservationMsg, P.TokenMsg, P.HeldMsg, P.MoveMsg, P.StateMsg)
+STEP_MESSAGES = (P.StepMsg, P.SensedMsg, P.ObservationMsg, P.TokenMsg, P.PartMsg, P.HeldMsg, P.MoveMsg, P.StateMsg)
 
 
 @dataclass

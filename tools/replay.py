@@ -15,6 +15,13 @@
   reply is) and, if its process was restarted (its messages' sequence numbers start again), with
   an empty planner memory. The inputs come from :class:`tools.recording.RunIndex` (the first
   recorded copy of each message).
+* A run with local decision chains (``--chains local``, swarm.core.chains) is verified on its
+  schedule: each robot, in schedule order, plans on its own BIN with the parts its parents sent
+  it (``robot/J/part/K``), as :func:`swarm.net.robot.token_of_parts` built it, but the parents
+  its move says it went around, whose moves it kept clear of (recorded as sent, or as the world
+  served them); the move, and every part it sent to a child (VBIN patch bit for bit), must match
+  what the core gives. A part missing for a parent it did not go around, a parent gone around
+  that is not one, or a part sent to a robot that is not a child, is a mismatch.
 """
 
 from __future__ import annotations
@@ -27,11 +34,13 @@ from pathlib import Path
 import numpy as np
 
 from swarm.core.belief import Belief
+from swarm.core.chains import Schedule, part_of, schedule
 from swarm.core.cooperation import Token, decision_order
 from swarm.core.geometry import heading_of
 from swarm.net import protocol as P
 from swarm.net.recording_format import KIND_LIVELINESS, liveliness_alive
-from swarm.net.robot import observation_of, resynced, token_around, token_from_msg, token_to_msg
+from swarm.net.robot import (observation_of, part_to_msg, resynced, token_around, token_from_msg, token_of_parts,
+                             token_to_msg)
 from swarm.net.transport import free_port, open_session
 from swarm.planners import DecisionContext, make_planner, take_turn
 from swarm.planners.config import config_from_dict
@@ -44,6 +53,7 @@ log = logging.getLogger(__name__)
 class Verification:
     decisions: int = 0
     tokens: int = 0
+    parts: int = 0  # local chains: the parts re-run and compared (tokens: the single chain's)
     mismatches: list[str] = field(default_factory=list)
     skipped: list[tuple[int, int]] = field(default_factory=list)  # (step, robot): no move recorded, gone around
     unverified_tail: int | None = None  # first step of a truncated recording's incomplete tail
@@ -62,6 +72,59 @@ def tokens_equal(a: P.TokenMsg, b: P.TokenMsg) -> str | None:
         if x != y:
             return name
     return None
+
+
+def parts_equal(a: P.PartMsg, b: P.PartMsg) -> str | None:
+    """None when equal (every field; the VBIN patch byte for byte), else which field differs."""
+    for name in a.__struct_fields__:
+        x, y = getattr(a, name), getattr(b, name)
+        if name == "path":
+            x, y = [tuple(v) for v in x], [tuple(v) for v in y]
+        elif name in ("cell", "rows", "cols"):
+            x, y = tuple(x), tuple(y)
+        if x != y:
+            return name
+    return None
+
+
+def token_of_recorded_parts(k: int, sched: Schedule, move: P.MoveMsg, inputs: StepIndex, belief: Belief,
+                            vbin: bool, lo: float, hi: float) -> Token | str:
+    """Local chains: the token robot ``move.robot`` planned on (as RobotProcess.parts_for built
+    it: its BIN, its parents' recorded parts but those of ``move.around``, the kept moves of
+    those), or what is wrong with the record."""
+    me, parents = move.robot, sched.parents[move.robot]
+    around = list(move.around)
+    if around != [p for p in parents if p in set(around)]:
+        stray = [p for p in around if p not in parents]
+        if stray:
+            return f"robot {me} went around {stray}, not its parents {parents}"
+        return f"robot {me} went around {around}, not its parents {parents} in schedule order"
+    missing = [p for p in parents if p not in around and (me, p) not in inputs.parts]
+    if missing:
+        return f"no part recorded from robot(s) {missing} for robot {me}, which it planned on"
+    moves = {**inputs.served_moves, **{i: m.msg for i, m in inputs.moves.items()}}
+    if not set(move.kept) <= set(moves):
+        return f"robot {me} kept clear of the moves of {move.kept}, not all recorded"
+    parts = {p: inputs.parts[(me, p)] for p in parents if p not in around}
+    return token_of_parts(k, sched, me, belief, vbin, parts, around, {i: moves[i] for i in move.kept}, lo, hi)
+
+
+def check_parts(k: int, sched: Schedule, robot: int, token: Token, here: tuple[int, int], radius: int | None,
+                inputs: StepIndex, out: Verification) -> None:
+    """Local chains: each recorded part ``robot`` sent against the one the core's decision
+    (``token`` right after it) gives; a part to a robot that is not its child is a mismatch."""
+    children = sched.children[robot]
+    part = part_of(token, robot, here, radius)
+    for c in children:
+        recorded = inputs.parts.get((c, robot))
+        if recorded is not None:
+            out.parts += 1
+            diff = parts_equal(part_to_msg(part, k, c), recorded)
+            if diff:
+                out.mismatches.append(f"step {k}: the part robot {robot} sent to robot {c} differs in {diff}")
+    stray = sorted(to for to, sender in inputs.parts if sender == robot and to not in children)
+    if stray:
+        out.mismatches.append(f"step {k}: robot {robot} sent parts to {stray}, not its children {children}")
 
 
 def token_gone_around(k: int, order: list[int], idx: int, move: P.MoveMsg, inputs: StepIndex,
@@ -90,6 +153,8 @@ def verify(rec: Recording) -> Verification:
     shape = grid.obstacles.shape
     config = config_from_dict(rec.params())
     planner = make_planner(rec.meta["algorithm"], config)
+    separation = planner.separation()  # None: the single chain
+    radius = None if separation is None else planner.token_reach().patch  # local chains: the parts' VBIN patch
     seed, n = int(rec.meta["seed"]), int(rec.meta["robots"])
     budget = int(rec.meta["steps"]) if "steps" in rec.meta else None
     beliefs = [Belief.empty(shape, config.bin) for _ in range(n)]
@@ -125,7 +190,11 @@ def verify(rec: Recording) -> Verification:
             for j in live:
                 beliefs[i].apply(observation_of(inputs.observations[j]))
             beliefs[i].update_bin()
-        order = decision_order(positions, seed, k, alive)
+        if separation is None:
+            order = decision_order(positions, seed, k, alive)
+        else:
+            sched = schedule(positions, seed, k, alive, separation)
+            order = sched.order
         for idx, r in enumerate(order):
             if r not in inputs.moves:  # it never decided (it died or froze): the chain went around it
                 out.skipped.append((k, r))
@@ -140,7 +209,12 @@ def verify(rec: Recording) -> Verification:
                 if r in last_decided and inputs.moves[r].seq <= steps[last_decided[r]].moves[r].seq:
                     memory[r] = {}  # its messages count from 0 again: a new process, what the planner kept is gone
             last_decided[r] = k
-            if move.around:
+            if separation is not None:
+                token = token_of_recorded_parts(k, sched, move, inputs, beliefs[r], radius is not None, lo, hi)
+                if isinstance(token, str):
+                    out.mismatches.append(f"step {k}: {token}")
+                    continue
+            elif move.around:
                 token = token_gone_around(k, order, idx, move, inputs, shape, lo, hi)
                 if isinstance(token, str):
                     out.mismatches.append(f"step {k}: {token}")
@@ -162,7 +236,9 @@ def verify(rec: Recording) -> Verification:
             decided = decision.next_cell(here)
             if move.cell != decided or [tuple(c) for c in move.path] != list(decision.path):
                 out.mismatches.append(f"step {k}: robot {r} recorded {move.cell}, the core decides {decided}")
-            if idx + 1 < len(order):
+            if separation is not None:
+                check_parts(k, sched, r, token, here, radius, inputs, out)
+            elif idx + 1 < len(order):
                 succ = order[idx + 1]
                 recorded = inputs.tokens.get(succ)
                 if recorded is not None:

@@ -55,29 +55,66 @@ class Reach:
         return self.write + self.read
 
 
-@dataclass(frozen=True)
 class Schedule:
     """One step's decisions: ``order`` (the single chain they are equivalent to), each robot's
-    ``parents`` (the earlier robots of ``order`` it waits for, in that order) and ``children``
-    (the later ones that wait for it), and the critical path in ``hops`` (robots)."""
+    ``parents[r]`` (the earlier robots of ``order`` it waits for, in that order) and
+    ``children[r]`` (the later ones that wait for it), and the critical path in :attr:`hops`
+    (robots). Built by :func:`schedule`; a robot process asks only about itself, so parents,
+    children and hops are worked out when asked."""
 
-    order: list[int]
-    parents: dict[int, list[int]]
-    children: dict[int, list[int]]
-    hops: int
+    def __init__(self, order: list[int], ids: list[int] | None = None, near: np.ndarray | None = None,
+                 place: np.ndarray | None = None) -> None:
+        self.order = order
+        # the single chain when ``near`` is None; else near[i, j]: robots ids[i] and ids[j] (Algorithm
+        # 4's order) are within reach, and place[i] is where ids[i] stands in ``order``
+        self._ids, self._near, self._place = ids or [], near, place
+        self._index = {r: i for i, r in enumerate(order if near is None else self._ids)}
+        self.parents = _Edges(self, earlier=True)
+        self.children = _Edges(self, earlier=False)
+        self._hops: int | None = None
+
+    def edges(self, robot: int, earlier: bool) -> list[int]:
+        i = self._index[robot]
+        if self._near is None:
+            return self.order[i - 1:i] if earlier else self.order[i + 1:i + 2]
+        nb = np.flatnonzero(self._near[i])
+        nb = nb[self._place[nb] < self._place[i]] if earlier else nb[self._place[nb] > self._place[i]]
+        return [self._ids[j] for j in nb[np.argsort(self._place[nb])].tolist()]
+
+    @property
+    def hops(self) -> int:
+        """The longest run of robots each waiting for the one before (the single chain: all)."""
+        if self._hops is None:
+            depth: dict[int, int] = {}
+            for r in self.order:
+                depth[r] = 1 + max((depth[p] for p in self.parents[r]), default=0)
+            self._hops = max(depth.values(), default=0)
+        return self._hops
+
+
+class _Edges:
+    """``Schedule.parents`` / ``children``: robot -> list, computed on first use."""
+
+    def __init__(self, schedule: Schedule, earlier: bool) -> None:
+        self._schedule, self._earlier, self._cache = schedule, earlier, {}
+
+    def __getitem__(self, robot: int) -> list[int]:
+        got = self._cache.get(robot)
+        if got is None:
+            got = self._cache[robot] = self._schedule.edges(robot, self._earlier)
+        return got
 
 
 def single_chain(order: list[int]) -> Schedule:
     """The paper's chain as a schedule: each robot waits for the one before it."""
-    parents = {r: order[i - 1:i] for i, r in enumerate(order)}
-    children = {r: order[i + 1:i + 2] for i, r in enumerate(order)}
-    return Schedule(list(order), parents, children, len(order))
+    return Schedule(list(order))
 
 
 def schedule(positions: np.ndarray, seed: int, step: int, alive: np.ndarray | None = None,
              separation: int | None = None) -> Schedule:
     """The step's schedule: Algorithm 4's single chain for ``separation`` None, else waves of
-    robots more than ``separation`` apart (module docstring). O(N^2) in vectorised passes."""
+    robots more than ``separation`` apart (module docstring). One O(N^2) vectorised pass for the
+    neighbours, then a pass over the pairs within reach."""
     order = decision_order(positions, seed, step, alive)
     if separation is None:
         return single_chain(order)
@@ -85,24 +122,21 @@ def schedule(positions: np.ndarray, seed: int, step: int, alive: np.ndarray | No
     n = len(order)
     near = np.maximum(np.abs(pos[:, None, 0] - pos[None, :, 0]), np.abs(pos[:, None, 1] - pos[None, :, 1])) \
         <= separation
-    wave = np.zeros(n, np.int64)
+    np.fill_diagonal(near, False)
+    later, earlier = np.nonzero(np.tril(near))  # pairs (j, i < j), grouped by j
+    bounds = np.searchsorted(later, np.arange(n + 1)).tolist()
+    earlier_list = earlier.tolist()
+    wave = [0] * n
     for j in range(1, n):
-        used = np.zeros(j + 1, bool)
-        used[wave[:j][near[j, :j]]] = True
-        wave[j] = int(np.argmin(used))  # the lowest wave no earlier neighbour holds (waves <= j)
-    rank = np.lexsort((np.arange(n), wave))  # by wave, then by place in Algorithm 4's order
-    ordered = [order[i] for i in rank]
-    parents: dict[int, list[int]] = {r: [] for r in ordered}
-    children: dict[int, list[int]] = {r: [] for r in ordered}
-    depth: dict[int, int] = {}
-    for a, i in enumerate(rank):
-        r = order[i]
-        ps = [order[k] for k in rank[:a] if near[i, k]]
-        parents[r] = ps
-        for p in ps:
-            children[p].append(r)
-        depth[r] = 1 + max((depth[p] for p in ps), default=0)
-    return Schedule(ordered, parents, children, max(depth.values(), default=0))
+        used = {wave[i] for i in earlier_list[bounds[j]:bounds[j + 1]]}
+        w = 0
+        while w in used:  # the lowest wave no earlier neighbour holds
+            w += 1
+        wave[j] = w
+    rank = np.lexsort((np.arange(n), np.array(wave)))  # by wave, then by place in Algorithm 4's order
+    place = np.empty(n, np.int64)
+    place[rank] = np.arange(n)
+    return Schedule([order[i] for i in rank.tolist()], order, near, place)
 
 
 @dataclass(frozen=True)

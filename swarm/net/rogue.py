@@ -4,8 +4,10 @@ On every step event it sends, on each target key, three bad messages (rotating t
 kinds): bytes that are not msgpack, msgpack that is not an envelope, wrong schema versions,
 foreign run ids, wrong kinds, wrong types, out-of-range cells, and well-formed messages that
 claim to be a robot but carry no valid signature; now and then an oversized payload; and
-garbage queries to the world's queryables. Every receiver must drop all of it: the run's paths
-must not change.
+garbage queries to the world's queryables. With ``all`` the targets include, for each robot, the
+local-chain part key to its neighbour id (``robot/K/part/K+1``), which robots under
+``--chains local`` subscribe to. Every receiver must drop all of it: the run's paths must not
+change.
 """
 
 from __future__ import annotations
@@ -27,13 +29,22 @@ OVERSIZED_EVERY = 50  # steps: an 8 MiB payload reaches every subscriber of its 
 
 
 def target_keys(run: str, key: str, robots: int) -> list[str]:
-    """The keys to flood: ``key`` under the run, or for ``all`` every step, done and robot key."""
+    """The keys to flood: ``key`` under the run, or for ``all`` every step, done and robot key
+    (the part keys from each robot to its neighbour id, as local chains use them)."""
     if key != "all":
         return [f"{P.root(run)}/{key.strip('/')}"]
     keys = [P.key_step(run), P.key_sensed(run), P.key_done(run)]
     for i in range(robots):
         keys += [P.key_token(run, i), P.key_move(run, i), P.key_held_served(run, i)]
+        if robots > 1:
+            keys.append(P.key_part(run, i, (i + 1) % robots))
     return keys
+
+
+def kind_of_key(key: str) -> str:
+    """The message kind that belongs on ``key``: its last segment (``robot/K/part/J``: part)."""
+    parts = key.split("/")
+    return "part" if len(parts) >= 2 and parts[-2] == "part" else parts[-1]
 
 
 def envelope(run: str, sender: str, kind: str, body, seq: int, v: int = P.SCHEMA_VERSION) -> bytes:
@@ -44,6 +55,12 @@ def envelope(run: str, sender: str, kind: str, body, seq: int, v: int = P.SCHEMA
 def spoof_for(key: str, run: str, step: int, robots: int, rng: np.random.Generator, seq: int) -> bytes:
     """A well-formed message for ``key`` that claims the key's owner as sender, unsigned."""
     parts = key.split("/")
+    if len(parts) >= 4 and parts[-4] == "robot" and parts[-2] == "part" and parts[-3].isdigit() \
+            and parts[-1].isdigit():
+        rid, to = int(parts[-3]), int(parts[-1])
+        return envelope(run, f"robot{rid}", "part", {"robot": rid, "step": step, "to": to, "cell": [0, 0],
+                                                     "path": [[0, 0]], "rows": [0, 1], "cols": [0, 1],
+                                                     "q": b"\0" * 8, "swept": b"\x01"}, seq)
     if parts[-2:] == ["world", "step"]:
         positions = [[int(rng.integers(0, 3)), int(rng.integers(0, 3))] for _ in range(robots)]
         return envelope(run, "world", "step", {"step": step + 1, "positions": positions, "alive": [True] * robots,
@@ -72,7 +89,7 @@ def spoof_for(key: str, run: str, step: int, robots: int, rng: np.random.Generat
 
 def batch(key: str, run: str, step: int, robots: int, rng: np.random.Generator, seq: int) -> list[bytes]:
     """One payload of every kind of bad message for ``key``."""
-    kind = key.rsplit("/", 1)[-1]
+    kind = kind_of_key(key)
     return [
         rng.bytes(int(rng.integers(1, 200))),  # not msgpack (or not an envelope)
         msgpack.packb([1, "two", 3.0]),

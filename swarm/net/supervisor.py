@@ -48,7 +48,7 @@ from swarm.planners.config import PlannerConfig
 from swarm.core.result import RunResult
 from world.scenario import Scenario
 from swarm.net.children import KILL_WAIT_S, RELAY_FLUSH_S, Child, StderrRelay, wait_exit
-from swarm.net.transport import Bus, free_port, open_session, parse_endpoint
+from swarm.net.transport import LEASE_ENV, Bus, free_port, lease_for, open_session, parse_endpoint
 
 log = logging.getLogger(__name__)
 
@@ -170,7 +170,7 @@ class Supervisor:
 
     def spawn(self, role: str, argv: list[str]) -> Child:
         cmd = [sys.executable, "-m", "swarm.cli", *argv]
-        env = {**os.environ, P.SECRET_ENV: self.secret.hex()}
+        env = {**os.environ, P.SECRET_ENV: self.secret.hex(), LEASE_ENV: str(lease_for(self.scenario.robots))}
         err = self._relay.pipe() if self._relay is not None else None
         try:
             child = Child(role, subprocess.Popen(cmd, stdin=subprocess.DEVNULL, stderr=err, start_new_session=True,
@@ -353,7 +353,7 @@ class Supervisor:
         handlers = _redirect_log_handlers(self._relay.stream())
         try:
             listen, local = self.endpoint()
-            router = open_session("router", listen=[listen])
+            router = open_session("router", listen=[listen], lease=lease_for(self.scenario.robots))
             bus = Bus(router, self.run_id, "supervisor", P.Limits(self.scenario.grid.obstacles.shape,
                                                                    self.scenario.robots, self.scenario.steps),
                       secret=self.secret)
@@ -370,9 +370,9 @@ class Supervisor:
             self.planner.prepare()
             self.spawn_world(resume=False)
             if self.external_robots:
-                log.warning("waiting for %d robots: %s=%s swarm robot --connect %s --run %s --id K (K = 0..%d)",
-                            self.scenario.robots, P.SECRET_ENV, self.secret.hex(), listen, self.run_id,
-                            self.scenario.robots - 1)
+                log.warning("waiting for %d robots: %s=%s %s=%d swarm robot --connect %s --run %s --id K (K = 0..%d)",
+                            self.scenario.robots, P.SECRET_ENV, self.secret.hex(), LEASE_ENV,
+                            lease_for(self.scenario.robots), listen, self.run_id, self.scenario.robots - 1)
             else:
                 for k in range(self.scenario.robots):
                     self.spawn(P.role_of_robot(k), self.robot_argv(k))

@@ -9,6 +9,7 @@ unless the user passes another. Shared memory is off (it grows the router and le
 from __future__ import annotations
 
 import json
+import os
 import logging
 import queue
 import socket
@@ -26,6 +27,27 @@ from swarm.net.protocol import Encoder, Envelope, Limits, ProtocolError
 log = logging.getLogger(__name__)
 
 LEASE_MS = 1000
+#: The lease a process advertises, in ms, when the supervisor sets one (:func:`lease_for`).
+LEASE_ENV = "BINSWARM_LEASE_MS"
+
+
+def lease_for(robots: int) -> int:
+    """The lease of a swarm of ``robots``: 1 s, longer from 40 robots on (25 ms a robot: 3.2 s for
+    128). Zenoh's keep-alives run on threads that share the cores with every process of the swarm;
+    with a hundred runnable processes on two cores one can wait for a core longer than a second,
+    and a 1 s lease then reports a live robot gone (measured at 128 robots on this 2-core box:
+    robots "back" at step 0 after a lapsed lease). A frozen robot is noticed a lease late."""
+    return max(LEASE_MS, 25 * robots)
+
+
+def lease_ms() -> int:
+    """This process's lease: ``BINSWARM_LEASE_MS`` (100 ms to 60 s) when set, else 1 s."""
+    text = os.environ.get(LEASE_ENV, "").strip()
+    if not text:
+        return LEASE_MS
+    if not text.isdigit() or not 100 <= int(text) <= 60_000:
+        raise ValueError(f"{LEASE_ENV}={text!r}: expected a lease in ms, 100 to 60000")
+    return int(text)
 
 
 def parse_endpoint(endpoint: str) -> tuple[str, int]:
@@ -50,8 +72,9 @@ def loopback(port: int) -> str:
 
 
 def session_config(mode: str, listen: list[str] | None = None, connect: list[str] | None = None,
-                   connect_timeout_ms: int = 10_000) -> zenoh.Config:
-    """A Zenoh config with only the given endpoints: no scouting, no shared memory, 1 s lease."""
+                   connect_timeout_ms: int = 10_000, lease: int | None = None) -> zenoh.Config:
+    """A Zenoh config with only the given endpoints: no scouting, no shared memory, a lease of
+    ``lease`` ms (None: :func:`lease_ms`) with four keep-alives in it."""
     if mode not in ("router", "client", "peer"):
         raise ValueError(f"zenoh mode {mode!r}")
     conf = {
@@ -59,14 +82,15 @@ def session_config(mode: str, listen: list[str] | None = None, connect: list[str
         "listen": {"endpoints": list(listen or [])},
         "connect": {"endpoints": list(connect or []), "timeout_ms": connect_timeout_ms},
         "scouting": {"multicast": {"enabled": False}, "gossip": {"enabled": False}},
-        "transport": {"link": {"tx": {"lease": LEASE_MS, "keep_alive": 4}},
+        "transport": {"link": {"tx": {"lease": lease_ms() if lease is None else lease, "keep_alive": 4}},
                       "shared_memory": {"enabled": False}},
     }
     return zenoh.Config.from_json5(json.dumps(conf))
 
 
-def open_session(mode: str, listen: list[str] | None = None, connect: list[str] | None = None) -> zenoh.Session:
-    return zenoh.open(session_config(mode, listen, connect))
+def open_session(mode: str, listen: list[str] | None = None, connect: list[str] | None = None,
+                 lease: int | None = None) -> zenoh.Session:
+    return zenoh.open(session_config(mode, listen, connect, lease=lease))
 
 
 @dataclass

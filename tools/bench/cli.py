@@ -1,7 +1,8 @@
 """`swarm bench`'s command line: the options, one mode at most, and the dispatch to its module.
 
 The modes are the tables (the default: tools/bench/tables.py), ``--timing`` (timing.py),
-``--swarm`` (swarm.py), ``--faults`` (faults.py) and ``--sight`` (sight.py). Two modes at once, or
+``--swarm`` (swarm.py), ``--faults`` (faults.py) and ``--sight`` (sight.py); the tables with
+``--chains local`` compare local decision chains with the single chain on their rows (chains.py). Two modes at once, or
 an option of one mode given with another (``--swarm-robots 4 --faults``), is a usage error: one
 line on stderr and exit code 2, never an option silently ignored. swarm/cli.py builds its `bench`
 sub-parser with :func:`add_arguments` and runs :func:`run`.
@@ -23,8 +24,9 @@ EXIT_FAILURE = 1
 GIVEN = "bench_given"  # the Namespace attribute listing the mode options given: {option: its modes}
 
 TABLES, TIMING, SWARM, FAULTS, SIGHT = "tables", "timing", "swarm", "faults", "sight"
+CHAINS = "chains"  # the tables' rows with --chains local: local chains against the single chain
 MODE_NAMES = {TABLES: "the tables", TIMING: "--timing", SWARM: "--swarm", FAULTS: "--faults",
-              SIGHT: "--sight"}
+              SIGHT: "--sight", CHAINS: "the tables with --chains local"}
 
 
 class ModeOption(argparse.Action):
@@ -63,21 +65,23 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         "oracle; on the rows of --tables/--rows, --trials instances each (e.g. --sight 0,1,2,all "
                         "--rows 4:40x40)")
 
-    g = parser.add_argument_group("tables (and --sight)")
+    g = parser.add_argument_group("tables (and --sight; with --chains local: each row with local chains against "
+                                  "the single chain, out/chains.md)")
     both = (TABLES, SIGHT)
-    option(g, "--tables", modes=both, default="3,4", metavar="LIST",
+    rows = (TABLES, SIGHT, CHAINS)
+    option(g, "--tables", modes=rows, default="3,4", metavar="LIST",
            help="which of the paper's tables: 3, 4 or 3,4 (default)")
-    option(g, "--rows", modes=both, default=None, metavar="LIST",
+    option(g, "--rows", modes=rows, default=None, metavar="LIST",
            help="only these rows: 3:N for Table III (e.g. 3:4), 4:WxH for Table IV (e.g. 4:40x20); comma-separated")
-    option(g, "--trials", modes=both, type=int, default=o.DEFAULT_TRIALS,
+    option(g, "--trials", modes=rows, type=int, default=o.DEFAULT_TRIALS,
            help=f"trials per row (default {o.DEFAULT_TRIALS}); trial i: map random:WxH:seed={MAP_SEED_BASE}+i, "
                 "seed i")
-    option(g, "--jobs", modes=both, type=int, default=None, metavar="N",
+    option(g, "--jobs", modes=rows, type=int, default=None, metavar="N",
            help="worker processes (default: os.cpu_count())")
     option(g, "--extend", modes=both, type=int, default=o.EXTEND, metavar="X",
            help=f"runs go on to X times the paper's step limit for the steps-to columns (default {o.EXTEND}; "
                 "Cov/Std/Suc are read at the limit)")
-    option(g, "--chunk", modes=(TABLES,), type=int, default=o.DEFAULT_CHUNK, metavar="K",
+    option(g, "--chunk", modes=(TABLES, CHAINS), type=int, default=o.DEFAULT_CHUNK, metavar="K",
            help=f"trials per pool task (default {o.DEFAULT_CHUNK})")
     option(g, "--no-plots", modes=both, flag=True, help="skip the figures")
 
@@ -106,9 +110,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     e = parser.add_argument_group("every mode")
     e.add_argument("--out", default=o.DEFAULT_OUT, metavar="DIR", help=f"output directory (default {o.DEFAULT_OUT})")
     e.add_argument("--quiet", action="store_true", help="no progress bar")
-    option(e, "--algorithms", modes=(TABLES, TIMING, SWARM, FAULTS), default=None, metavar="LIST",
-           help="comma-separated algorithms (default: all registered for the tables, proposed otherwise; "
-                "--faults runs the first; --sight runs binswarm and the oracle, and takes none)")
+    option(e, "--algorithms", modes=(TABLES, TIMING, SWARM, FAULTS, CHAINS), default=None, metavar="LIST",
+           help="comma-separated algorithms (default: all registered for the tables, proposed otherwise and with "
+                "--chains local; --faults runs the first; --sight runs binswarm and the oracle, and takes none)")
     add_algorithm_arguments(parser)
 
 
@@ -118,7 +122,7 @@ def mode_of(args: argparse.Namespace) -> str:
     chosen = [m for m, on in flags.items() if on]
     if len(chosen) > 1:
         raise BenchError(f"{MODE_NAMES[chosen[0]]} and {MODE_NAMES[chosen[1]]} are two modes: choose one")
-    mode = chosen[0] if chosen else TABLES
+    mode = chosen[0] if chosen else (CHAINS if getattr(args, "chains", "single") == "local" else TABLES)
     for opt, modes in getattr(args, GIVEN, {}).items():
         if mode not in modes:
             raise BenchError(f"{opt} is not an option of {MODE_NAMES[mode]} (only of "
@@ -130,13 +134,13 @@ def run(args: argparse.Namespace) -> int:
     """`swarm bench`: 0; 2 on bad input (one line on stderr); 1 if an algorithm is unavailable."""
     # The modes are imported here, not with the parser: swarm/cli.py builds the parser for every
     # `swarm` command, robot processes included, and the modes pull in numba, zenoh and matplotlib.
-    from tools.bench import faults, sight, swarm, tables, timing
+    from tools.bench import chains, faults, sight, swarm, tables, timing
 
     args = _complete(args)
     try:
         mode = mode_of(args)
         return {TABLES: tables.run, TIMING: timing.run, SWARM: swarm.run, FAULTS: faults.run,
-                SIGHT: sight.run}[mode](args)
+                SIGHT: sight.run, CHAINS: chains.run}[mode](args)
     except OptionError as e:
         print(f"swarm bench: error: {e}", file=sys.stderr)
         return EXIT_USAGE

@@ -18,7 +18,7 @@ from pathlib import Path
 from swarm.net.faults import FaultSpecError, parse_fault
 from swarm.net.supervisor import Supervisor, new_run_id
 from swarm.planners import PlannerConfig, planner_class
-from tools.bench.options import BenchError, require_distributed, resolve_algorithms
+from tools.bench.options import BenchError, require_distributed, require_local_chains, resolve_algorithms
 from tools.commands import planner_config
 from tools.recording import read_recording
 from tools.replay import verify
@@ -105,6 +105,7 @@ def run(args: argparse.Namespace) -> int:
     algorithm = resolve_algorithms(args.algorithms, ["proposed"])[0]
     require_distributed([algorithm], "--faults")
     config = planner_config(args)
+    require_local_chains([algorithm], config)
     deadline = planner_class(algorithm).step_deadline_s  # the swarm's default for this planner
     print(f"Faults in a real swarm: {algorithm}, {ROBOTS} robots, {args.swarm_map}, {args.fault_steps} steps, "
           f"deadline {deadline:g} s; each run against the clean one")

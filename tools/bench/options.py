@@ -14,7 +14,7 @@ import shlex
 import sys
 from typing import Sequence
 
-from swarm.planners import ALGORITHMS, planner_class
+from swarm.planners import ALGORITHMS, PlannerConfig, check_chains, planner_class
 from swarm.planners.config import OptionError
 
 DEFAULT_OUT = "out/bench"
@@ -87,6 +87,18 @@ def require_distributed(algorithms: Sequence[str], mode: str) -> None:
         if not planner_class(name).distributed:
             raise BenchError(f"{mode}: algorithm {name!r} reads the ground truth: it runs in `swarm sim` and the "
                              "tables only")
+
+
+def require_local_chains(algorithms: Sequence[str], config: PlannerConfig) -> None:
+    """Under ``--chains local`` every algorithm must have local chains (swarm.core.chains): else
+    one BenchError line naming it, before anything runs."""
+    if config.chains != "local":
+        return
+    for name in algorithms:
+        try:
+            check_chains(planner_class(name)(config))
+        except OptionError as e:
+            raise BenchError(str(e)) from None
 
 
 def check_loadable(algorithms: Sequence[str]) -> None:

@@ -27,7 +27,8 @@ import numpy as np
 from swarm.core.belief import Belief
 from swarm.core.geometry import dilate
 from swarm.planners import Decision, DecisionContext, Planner, PlannerConfig, make_planner
-from tools.bench.options import BenchError, check_loadable, check_trials, resolve_jobs, typed_command
+from tools.bench.options import (BenchError, check_loadable, check_trials, require_local_chains, resolve_jobs,
+                                 typed_command)
 from tools.commands import planner_config
 from tools.bench.rows import resolve_rows, twin_groups
 from tools.bench.trials import progress, run_tasks, run_trials
@@ -222,6 +223,7 @@ def run(args: argparse.Namespace) -> int:
     rows = [row for row, _ in twin_groups(resolve_rows(args)[1])]  # twins share their instances
     check_loadable([SIGHT_ALGORITHM, ORACLE])
     config = planner_config(args)
+    require_local_chains([SIGHT_ALGORITHM, ORACLE], config)
     run_sight_bench(rows, sights, args.trials, config, args.extend, jobs, Path(args.out) / "sight", args.quiet,
                     typed_command(), plots=not args.no_plots)
     return 0

@@ -9,10 +9,16 @@ step event). Start-up is the time from launch until every robot's liveliness tok
 What scale costs, per size: the CPU time of the whole process tree per step (supervisor with its
 router threads, world, recorder, robots: the supervisor reads each child's utime + stime from
 /proc, between the first and the final step event), each robot's peak RSS (VmHWM, max and median),
-the decision chain's hops per step (it is one chain through every robot counted in: its length is
-the robots alive) and the chain's ms per hop, and the bytes and messages a robot receives per step
-when the robots report them (``rx_bytes``/``rx_msgs`` in the step timing; "—" otherwise). A size
-whose run fails is a row with its one-line reason; the next size still runs.
+the decision chain's hops per step (the critical path in robots, median; the paper's single chain
+runs through every robot counted in, so its hops are the robots alive each step; with
+``--chains local`` they are the longest run of robots each waiting for the one before in the step's
+schedule, swarm.core.chains, read from the in-process run of the same scenario: the swarm's own
+schedule when the paths are the same as `sim`'s) and the chain's ms per hop, and the bytes and
+messages a robot receives per step when the robots report them (``rx_bytes``/``rx_msgs`` in the
+step timing; "—" otherwise). A size whose run fails is a row with its one-line reason; the next
+size still runs. The swarm and the in-process run get the same configuration (``--chains``
+included); with ``--chains local`` the files go to ``<out>/<algorithm>-local/``, so that they do
+not replace the single chain's.
 """
 
 from __future__ import annotations
@@ -31,7 +37,8 @@ from swarm.core.result import RunResult
 from swarm.net.supervisor import LaunchError, Supervisor, new_run_id
 from swarm.planners import PlannerConfig
 from swarm.sim import simulate
-from tools.bench.options import DEFAULT_SWARM_MAP, BenchError, int_list, require_distributed, resolve_algorithms
+from tools.bench.options import (DEFAULT_SWARM_MAP, BenchError, int_list, require_distributed, require_local_chains,
+                                 resolve_algorithms)
 from tools.commands import planner_config
 from world.scenario import build_scenario
 
@@ -62,16 +69,19 @@ class SwarmRow:
     rx: dict[str, float] | None = None  # median over steps of RX_KEYS, when the timing has them
     rss_max_mb: float = NAN  # robots' peak RSS (VmHWM): the largest ...
     rss_median_mb: float = NAN  # ... and the median
-    hops: float = NAN  # decision-chain hops per step (median): robots counted in
+    hops: float = NAN  # decision-chain hops per step (median): the critical path in robots (module docstring)
     chain_ms_per_hop: float = NAN
     failed: str | None = None  # the run's one-line reason, when it failed
+    chains: str = "single"  # the decision chains of both runs (PlannerConfig.chains)
 
 
-def in_process(scenario, algorithm: str, config: PlannerConfig | None) -> tuple[float, RunResult]:
-    """(the median in-process step in ms, the run's result): `swarm sim` on the same scenario."""
+def in_process(scenario, algorithm: str, config: PlannerConfig | None) -> tuple[float, RunResult, list[int]]:
+    """(the median in-process step in ms, the run's result, each step's critical path in robots):
+    `swarm sim` on the same scenario."""
     stamps: list[float] = []
     out = simulate(scenario, algorithm, config, on_step=lambda k, c: stamps.append(time.perf_counter()))
-    return (float(np.median(np.diff(stamps))) * 1e3 if len(stamps) > 1 else NAN), out.result
+    return ((float(np.median(np.diff(stamps))) * 1e3 if len(stamps) > 1 else NAN), out.result,
+            [r.hops for r in out.records])
 
 
 def swarm_run(scenario, algorithm: str, record: str | None,
@@ -91,9 +101,9 @@ def measure(robots: int, steps: int, algorithm: str, map_spec: str,
             config: PlannerConfig | None = None, record_dir: Path | None = None,
             deadline_s: float | None = None) -> SwarmRow:
     scenario = build_scenario(map_spec, robots=robots, steps=steps, seed=robots)
-    sim_ms, ref = in_process(scenario, algorithm, config)
-    sup = Supervisor(scenario, algorithm, config or PlannerConfig(), run_id=new_run_id(), join_timeout_s=120.0,
-                     deadline_s=deadline_s)
+    config = config or PlannerConfig()
+    sim_ms, ref, sim_hops = in_process(scenario, algorithm, config)
+    sup = Supervisor(scenario, algorithm, config, run_id=new_run_id(), join_timeout_s=120.0, deadline_s=deadline_s)
     try:
         result: RunResult | None = sup.run()
         failed = None
@@ -112,13 +122,15 @@ def measure(robots: int, steps: int, algorithm: str, map_spec: str,
         except LaunchError as e:
             log.warning("swarm bench: %d robots, recorded run failed: %s", robots, e)
     row = SwarmRow(robots, steps, startup, med, p95, sim_ms, result is not None and result.paths == ref.paths,
-                   recorded, map=map_spec, deadline_s=float(sup.deadline_s), failed=failed)
-    add_costs(row, sup, timing)
+                   recorded, map=map_spec, deadline_s=float(sup.deadline_s), failed=failed, chains=config.chains)
+    add_costs(row, sup, timing, sim_hops)
     return row
 
 
-def add_costs(row: SwarmRow, sup: Supervisor, timing: list[dict[str, float]]) -> None:
-    """What the run cost (CPU, memory, messages, chain length) into ``row``."""
+def add_costs(row: SwarmRow, sup: Supervisor, timing: list[dict[str, float]],
+              sim_hops: list[int] | None = None) -> None:
+    """What the run cost (CPU, memory, messages, chain length) into ``row``; ``sim_hops``: each
+    step's critical path in the in-process run (what local chains' hops are read from)."""
     res = sup.resources()
     if res.steps > 0:
         row.cpu_ms_per_step = res.cpu_per_step_s * 1e3
@@ -132,11 +144,19 @@ def add_costs(row: SwarmRow, sup: Supervisor, timing: list[dict[str, float]]) ->
     rx = {k: float(np.median([t[k] for t in timing if t.get(k, 0) > 0])) for k in RX_KEYS
           if any(t.get(k, 0) > 0 for t in timing)}
     row.rx = rx or None
-    hops = [n for k, n in sorted(sup.alive_per_step.items()) if k < row.steps]  # the final event decides nothing
+    if row.chains == "single":  # one chain through every robot counted in
+        hops = [n for k, n in sorted(sup.alive_per_step.items()) if k < row.steps]  # the final event decides nothing
+    else:  # the schedule's critical path: the swarm's when its paths are sim's (row.identical)
+        hops = list(sim_hops or [])[:row.steps]
     if hops:
         row.hops = float(np.median(hops))
         if row.hops > 0 and np.isfinite(row.median["chain_ms"]):
             row.chain_ms_per_hop = row.median["chain_ms"] / row.hops
+
+
+def out_dir(out: Path, algorithm: str, config: PlannerConfig) -> Path:
+    """Where one algorithm's files go: ``<out>/<algorithm>``, ``<out>/<algorithm>-local`` with local chains."""
+    return out / (algorithm if config.chains == "single" else f"{algorithm}-{config.chains}")
 
 
 def run_swarm_bench(sizes: tuple[int, ...], steps: int, algorithm: str, out: Path,
@@ -150,7 +170,7 @@ def run_swarm_bench(sizes: tuple[int, ...], steps: int, algorithm: str, out: Pat
         log.info("swarm bench: %d robots", n)
         rows.append(measure(n, steps, algorithm, map_spec, config, out if record else None, deadline_s))
         print(format_row(rows[-1]), flush=True)
-        write(rows, out, algorithm, map_spec)
+        write(rows, out, algorithm, map_spec, (config or PlannerConfig()).chains)
     return rows
 
 
@@ -167,7 +187,7 @@ def format_row(r: SwarmRow) -> str:
     line = (f"{r.robots:>6} {r.startup_s:>10.2f} | {mp('step_ms'):>15} | {mp('sense'):>11} {mp('exchange'):>11} "
             f"{mp('chain_ms'):>11} {mp('move_ms'):>11} | {r.sim_step_ms:>10.2f} {ratio:>6.1f} | "
             f"{'yes' if r.identical else 'NO':>10} | {recorded_text(r)} | "
-            f"{r.cpu_ms_per_step:>11.1f} {cores_text(r):>5} {r.hops:>5.0f} {r.chain_ms_per_hop:>6.2f} {f'{r.rss_max_mb:.0f}/{r.rss_median_mb:.0f}':>14} {rx_text(r):>11}")
+            f"{r.cpu_ms_per_step:>11.1f} {cores_text(r):>5} {r.hops:>5g} {r.chain_ms_per_hop:>6.2f} {f'{r.rss_max_mb:.0f}/{r.rss_median_mb:.0f}':>14} {rx_text(r):>11}")
     return line + (f" | FAILED: {r.failed}" if r.failed else "")
 
 
@@ -195,7 +215,7 @@ def _num(x: float | None, fmt: str = ".3f") -> str:
     return "" if x is None or not np.isfinite(x) else format(x, fmt)
 
 
-def write(rows: list[SwarmRow], out: Path, algorithm: str, map_spec: str) -> None:
+def write(rows: list[SwarmRow], out: Path, algorithm: str, map_spec: str, chains: str = "single") -> None:
     with open(out / "swarm.csv", "w", newline="") as f:
         w = csv.writer(f)
         w.writerow(["robots", "steps", "startup_s", *[f"{k}_median_ms" for k in PHASES],
@@ -203,7 +223,7 @@ def write(rows: list[SwarmRow], out: Path, algorithm: str, map_spec: str) -> Non
                     "map", "deadline_s", "cpu_ms_per_step", *[f"cpu_{g}_ms_per_step" for g in CPU_GROUPS],
                     "wall_ms_per_step",
                     "cpu_total_s", *[f"{k}_per_robot_step" for k in RX_KEYS], "rss_max_mb", "rss_median_mb",
-                    "chain_hops", "chain_ms_per_hop", "failed"])
+                    "chain_hops", "chain_ms_per_hop", "failed", "chains"])
         for r in rows:
             split = r.cpu_split_ms or {}
             w.writerow([r.robots, r.steps, f"{r.startup_s:.3f}", *[f"{r.median[k]:.3f}" for k in PHASES],
@@ -214,10 +234,10 @@ def write(rows: list[SwarmRow], out: Path, algorithm: str, map_spec: str) -> Non
                         _num(r.wall_ms_per_step),
                         _num(r.cpu_total_s), *[_num((r.rx or {}).get(k), ".1f") for k in RX_KEYS],
                         _num(r.rss_max_mb, ".1f"), _num(r.rss_median_mb, ".1f"), _num(r.hops, "g"),
-                        _num(r.chain_ms_per_hop), r.failed or ""])
-    (out / "swarm.json").write_text(json.dumps({"algorithm": algorithm, "map": map_spec,
+                        _num(r.chain_ms_per_hop), r.failed or "", r.chains])
+    (out / "swarm.json").write_text(json.dumps({"algorithm": algorithm, "map": map_spec, "chains": chains,
                                                 "rows": [_jsonable(r.__dict__) for r in rows]}, indent=1))
-    (out / "swarm.md").write_text(markdown(rows, algorithm, map_spec))
+    (out / "swarm.md").write_text(markdown(rows, algorithm, map_spec, chains))
 
 
 def _jsonable(x):
@@ -229,15 +249,18 @@ def _jsonable(x):
     return x
 
 
-def markdown(rows: list[SwarmRow], algorithm: str, map_spec: str) -> str:
-    """The README's table: ms median / p95 per step (the phases are the slowest robot's), and what scale costs."""
+def markdown(rows: list[SwarmRow], algorithm: str, map_spec: str, chains: str = "single") -> str:
+    """The README's table: ms median / p95 per step (the phases are the slowest robot's), and what scale costs;
+    with local chains the title says so and the hops are the critical path's."""
     def mp(r: SwarmRow, k: str) -> str:
         return f"{r.median[k]:.1f} / {r.p95[k]:.1f}"
 
     steps = sorted({r.steps for r in rows})
-    lines = [f"`swarm bench --swarm` ({algorithm}, `{map_spec}`, {', '.join(map(str, steps))} steps; ms median / p95 "
-             "per step; the phases are the slowest robot's; CPU = the whole process tree per step; "
-             "rx = received per robot per step)", "",
+    chain, hops = ("", "") if chains == "single" else (
+        f", `--chains {chains}`", "; chain hops = the critical path of a step's decisions in robots (median)")
+    lines = [f"`swarm bench --swarm` ({algorithm}{chain}, `{map_spec}`, {', '.join(map(str, steps))} steps; ms median "
+             "/ p95 per step; the phases are the slowest robot's; CPU = the whole process tree per step; "
+             f"rx = received per robot per step{hops})", "",
              "| robots | up and ready | swarm step | sense | exchange | decision chain | move | in-process step | "
              "CPU per step (cores busy) | chain hops | chain per hop | robot peak RSS max / median | rx bytes / msgs | "
              "same paths as `sim` |",
@@ -246,7 +269,7 @@ def markdown(rows: list[SwarmRow], algorithm: str, map_spec: str) -> str:
         same = "yes" if r.identical else ("failed: " + r.failed if r.failed else "no")
         lines.append(f"| {r.robots} | {r.startup_s:.2f} s | {mp(r, 'step_ms')} | {mp(r, 'sense')} | "
                      f"{mp(r, 'exchange')} | {mp(r, 'chain_ms')} | {mp(r, 'move_ms')} | {r.sim_step_ms:.2f} | "
-                     f"{r.cpu_ms_per_step:.1f} ms ({cores_text(r)}) | {r.hops:.0f} | {r.chain_ms_per_hop:.2f} ms | "
+                     f"{r.cpu_ms_per_step:.1f} ms ({cores_text(r)}) | {r.hops:g} | {r.chain_ms_per_hop:.2f} ms | "
                      f"{r.rss_max_mb:.0f} / {r.rss_median_mb:.0f} MB | {rx_text(r).replace('/', ' / ')} | {same} |")
     return "\n".join(lines) + "\n"
 
@@ -261,13 +284,17 @@ def run(args: argparse.Namespace) -> int:
     algorithms = resolve_algorithms(args.algorithms, ["proposed"])
     require_distributed(algorithms, "--swarm")
     config = planner_config(args)
+    require_local_chains(algorithms, config)
+    local = config.chains != "single"
     t0 = time.perf_counter()
     for algorithm in algorithms:
-        print(f"Real swarm, {algorithm}, {args.swarm_map}, {args.swarm_steps} steps; ms median/p95 per step "
-              "(slowest robot per phase); in-process = `swarm sim` step on the same scenario")
+        print(f"Real swarm, {algorithm}{', --chains ' + config.chains if local else ''}, {args.swarm_map}, "
+              f"{args.swarm_steps} steps; ms median/p95 per step (slowest robot per phase); in-process = `swarm sim` "
+              "step on the same scenario" + ("; hops = the critical path per step (median)" if local else ""))
         print(HEADER)
-        run_swarm_bench(tuple(sizes), args.swarm_steps, algorithm, Path(args.out) / algorithm,
+        run_swarm_bench(tuple(sizes), args.swarm_steps, algorithm, out_dir(Path(args.out), algorithm, config),
                         map_spec=args.swarm_map, config=config, record=args.swarm_record,
                         deadline_s=args.swarm_deadline)
-    print(f"wrote {Path(args.out)}/<algorithm>/swarm.csv, swarm.json, swarm.md; {time.perf_counter() - t0:.1f} s")
+    where = "<algorithm>" + (f"-{config.chains}" if local else "")
+    print(f"wrote {Path(args.out)}/{where}/swarm.csv, swarm.json, swarm.md; {time.perf_counter() - t0:.1f} s")
     return 0

@@ -35,8 +35,8 @@ from typing import Sequence
 
 import numpy as np
 
-from tools.bench.options import (BenchError, check_loadable, grid_list, int_list, jsonable_args, resolve_algorithms,
-                                 typed_command)
+from tools.bench.options import (BenchError, check_loadable, grid_list, int_list, jsonable_args,
+                                 require_local_chains, resolve_algorithms, typed_command)
 from tools.commands import planner_config
 from tools.bench.rows import MAP_SEED_BASE
 from tools.bench.trials import grid_of, progress, timed_run
@@ -67,7 +67,7 @@ def timing_combos(grids: Sequence[tuple[int, int]], robot_counts: Sequence[int])
 
 TIMING_CSV_COLUMNS = ("algorithm", "grid", "width", "height", "robots", "steps", "decisions", "robot_median_ms",
                       "robot_p95_ms", "robot_mean_ms", "step_median_ms", "step_p95_ms", "step_mean_ms",
-                      "bin_update_median_ms", "paper_robot_ms", "paper_over_ours")
+                      "bin_update_median_ms", "paper_robot_ms", "paper_over_ours", "chains", "hops_median")
 
 
 def run(args: argparse.Namespace) -> int:
@@ -82,6 +82,8 @@ def run(args: argparse.Namespace) -> int:
         raise BenchError(f"--timing-robots must all be >= 1, got {args.timing_robots}")
     config = planner_config(args)
     check_loadable(algorithms)
+    require_local_chains(algorithms, config)
+    local = config.chains != "single"
     combos, skipped = timing_combos(grids, robot_counts)
     if not combos:
         raise BenchError("--timing-grids/--timing-robots leave no combination (robots' windows cover > half the map)")
@@ -106,22 +108,29 @@ def run(args: argparse.Namespace) -> int:
                              "robot_mean_ms": robot["mean"], "step_median_ms": step["median"],
                              "step_p95_ms": step["p95"], "step_mean_ms": step["mean"],
                              "bin_update_median_ms": upd["median"], "paper_robot_ms": PAPER_DECISION_MS,
-                             "paper_over_ours": PAPER_DECISION_MS / robot["median"] if robot["median"] else None})
+                             "paper_over_ours": PAPER_DECISION_MS / robot["median"] if robot["median"] else None,
+                             "chains": config.chains,
+                             "hops_median": float(np.median(t["hops"])) if t["hops"] else None})
                 bar.update(1)
     finally:
         bar.close()
 
     header = ("algorithm", "grid", "robots", "robot med ms", "robot p95 ms", "step med ms", "step p95 ms",
-              "BIN upd med ms", "paper/ours")
+              "BIN upd med ms", "paper/ours") + (("hops med",) if local else ())
     cells = [header] + [(r["algorithm"], r["grid"], str(r["robots"]), f"{r['robot_median_ms']:.3f}",
                          f"{r['robot_p95_ms']:.3f}", f"{r['step_median_ms']:.3f}", f"{r['step_p95_ms']:.3f}",
                          f"{r['bin_update_median_ms']:.3f}",
-                         f"{r['paper_over_ours']:.1f}x" if r["paper_over_ours"] else DASH) for r in rows]
+                         f"{r['paper_over_ours']:.1f}x" if r["paper_over_ours"] else DASH)
+                        + ((DASH if r["hops_median"] is None else f"{r['hops_median']:g}",) if local else ())
+                        for r in rows]
     widths = [max(len(c[i]) for c in cells) for i in range(len(header))]
     print(f"Decision timing: {args.timing_steps} steps per run, one run per combination (map "
-          f"random:WxH:seed={MAP_SEED_BASE}, seed 0), time.perf_counter in this process, L = {config.dmpc.horizon}")
+          f"random:WxH:seed={MAP_SEED_BASE}, seed 0), time.perf_counter in this process, L = {config.dmpc.horizon}"
+          + (f", --chains {config.chains}" if local else ""))
     print("  robot = one robot's turn: legal moves + its planner's decision (proposed: incl. the VBIN update handed "
-          "on); step = the whole decision chain + sharing + BIN update (world sensing/arbitration excluded)")
+          "on); step = the whole decision chain + sharing + BIN update (world sensing/arbitration excluded)"
+          + ("; hops med = the critical path of a step's decisions in robots, median over the steps (in this "
+             "process the robots still decide one after another)" if local else ""))
     for i, c in enumerate(cells):
         print("  ".join(x.ljust(widths[j]) if j < 2 else x.rjust(widths[j]) for j, x in enumerate(c)))
         if i == 0:

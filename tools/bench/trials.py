@@ -65,17 +65,19 @@ def timed_run(scenario, algorithm: str, config: PlannerConfig | None = None, pla
     Returns per-robot decision times (each robot's turn), per-step times (decision chain + sharing
     + BIN update; world sensing and arbitration excluded) with their two parts, the time the
     planner spent on the ground truth before the run (``setup_s``, planners that read it only),
-    the planner, and simulate's coverage curve and paths (cut where ``stop_covered_after`` ends it).
+    the planner, simulate's coverage curve and paths (cut where ``stop_covered_after`` ends it), and
+    each step's critical path in robots (``hops``: the single chain's is every robot).
     """
     config = config or PlannerConfig()
     planner = planner or make_planner(algorithm, config)
     watch = Stopwatch(stop_covered_after)
-    result = simulate(scenario, algorithm, config, planner=planner, observer=watch).result
+    out = simulate(scenario, algorithm, config, planner=planner, observer=watch)
+    result = out.result
     chain, share = watch.seconds[DECISIONS], watch.seconds[UPDATE][1:]  # the first sensing precedes step 0
     setup = watch.seconds[SETUP][0] if getattr(planner, "reads_ground_truth", False) else 0.0
     return {"decision_s": watch.seconds[TURN], "step_s": [c + s for c, s in zip(chain, share)], "chain_s": chain,
             "share_s": share, "coverage": result.coverage, "paths": result.paths, "setup_s": setup,
-            "planner": planner}
+            "planner": planner, "hops": [r.hops for r in out.records]}
 
 
 # --------------------------------------------------------------------------- one trial (worker)

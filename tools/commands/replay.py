@@ -36,5 +36,6 @@ def verify(file: str, rec) -> int:
     tail = "" if v.unverified_tail is None else f" (truncated: steps from {v.unverified_tail} on not recorded whole)"
     n_skip = len(v.skipped)
     skipped = f" ({n_skip} turn{'s' if n_skip != 1 else ''} of robots that made no move gone around)" if n_skip else ""
-    print(f"{file}: {v.decisions} decisions and {v.tokens} tokens re-run with the core: {verdict}{skipped}{tail}")
+    handed = f"{v.parts} parts" if v.parts else f"{v.tokens} tokens"  # local chains hand on parts
+    print(f"{file}: {v.decisions} decisions and {handed} re-run with the core: {verdict}{skipped}{tail}")
     return 0 if v.ok else 1

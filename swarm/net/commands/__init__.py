@@ -9,12 +9,17 @@ line on stderr and exit code 2.
 from __future__ import annotations
 
 from swarm.net.protocol import RUN_ID
-from swarm.net.transport import parse_endpoint
+from swarm.net.transport import lease_ms, parse_endpoint
 from swarm.planners.config import OptionError
 
 
 def endpoints(values: list[str] | None, what: str) -> list[str]:
-    """The router endpoints given to ``what`` (e.g. --connect), each checked to be tcp/HOST:PORT."""
+    """The router endpoints given to ``what`` (e.g. --connect), each checked to be tcp/HOST:PORT;
+    and the session's lease from the environment (every process that connects opens a session)."""
+    try:
+        lease_ms()
+    except ValueError as e:
+        raise OptionError(str(e)) from None
     for v in values or []:
         try:
             parse_endpoint(v)

@@ -26,7 +26,8 @@ def test_reach_separation_adds_write_and_read():
 def test_single_chain_is_the_order_with_one_parent_each():
     s = single_chain([3, 0, 2, 1])
     assert s.order == [3, 0, 2, 1] and s.hops == 4
-    assert s.parents == {3: [], 0: [3], 2: [0], 1: [2]} and s.children[1] == []
+    assert {r: s.parents[r] for r in s.order} == {3: [], 0: [3], 2: [0], 1: [2]} and s.children[1] == []
+    assert s.children[3] == [0]
 
 
 def test_no_separation_is_algorithm_4():

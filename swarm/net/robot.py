@@ -15,6 +15,7 @@ import logging
 import queue
 import threading
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -36,6 +37,7 @@ log = logging.getLogger(__name__)
 # How long a robot waits for a holder in the decision chain, in units of its wait (a quarter of
 # the step deadline); see RobotProcess.token_for.
 MOVED_GRACE = 0.4  # after the holder's move is seen at the world, for its token to come
+GRACE_PER_ROBOT = 0.01  # s: the same on a loaded machine, per robot of the swarm (RobotProcess.grace)
 HOLD_BOUND = 40.0  # a holder that answers but holds its input this long (10 deadlines) is skipped
 ASK_MAX = 4.0  # the longest pause between asks about a slow holder
 
@@ -254,6 +256,8 @@ class RobotProcess:
         self.chain = Chain(robot)
         self.config: P.RunConfig | None = None
         self.last_move: P.MoveMsg | None = None
+        self.later: list[tuple[float, Callable[[], None]]] = []  # (when, send): what a delay fault holds back
+        self.steps_seen = 0  # step events taken so far
 
     # -- waiting ---------------------------------------------------------------------------
     def pump(self, ready, what: str, timeout: float | None = None, fail: bool = True):
@@ -272,9 +276,18 @@ class RobotProcess:
             self.take_one(min(left, 0.05))
 
     def take_one(self, timeout: float) -> None:
-        """Publish the replies served since the last call, then file one inbox item (if one comes)."""
+        """Publish the replies served since the last call and what a fault delayed until now, then
+        file one inbox item (if one comes)."""
         for held in self.chain.take_published():
             self.bus.publish(P.key_held_served(self.bus.run, self.robot), held)
+        if self.later:
+            now = time.monotonic()
+            due = [send for t, send in self.later if t <= now]
+            self.later = [(t, send) for t, send in self.later if t > now]
+            for send in due:
+                send()
+            if self.later:
+                timeout = min(timeout, max(min(t for t, _ in self.later) - now, 0.001))
         try:
             self.mail.put(self.bus.inbox.get(timeout=timeout))
         except queue.Empty:
@@ -357,14 +370,14 @@ class RobotProcess:
                         and h in self.moves_made(step):
                     moved_at[h] = now
                 stuck = (gone(h) or moved_on or now - base > HOLD_BOUND * wait_s
-                         or (h in moved_at and now - moved_at[h] >= MOVED_GRACE * wait_s))
+                         or (h in moved_at and now - moved_at[h] >= self.grace(wait_s)))
                 if stuck:
                     stuck_at.setdefault(h, now)
                     if all(gone(r) for r in order[j + 1:me]) or moved_on or now - stuck_at[h] > wait_s:
                         return self.take_over(step, order, j, me, held, shape, lo, hi)
                     ask_at = stuck_at[h] + wait_s  # the robots in between go first, if they are there
                 elif h in moved_at:
-                    ask_at = moved_at[h] + MOVED_GRACE * wait_s
+                    ask_at = moved_at[h] + self.grace(wait_s)
                 elif now - base < wait_s:
                     ask_at = base + wait_s  # ask again when it will have held its input that long
                 else:  # alive, still deciding: ask again later (a loaded machine is slow, not faulty)
@@ -372,6 +385,17 @@ class RobotProcess:
                     every = min(every * 2, ASK_MAX * wait_s)
                 ask_at = max(ask_at, time.monotonic() + 0.01)
             self.take_one(min(max(ask_at - time.monotonic(), 0.001), 0.1))  # any inbox item wakes it up
+
+    def grace(self, wait_s: float) -> float:
+        """How long a token or part may trail its sender's move at the world before it counts as
+        lost: ``MOVED_GRACE`` wait_s, or ``GRACE_PER_ROBOT`` s for each robot of the swarm if that is
+        longer (with a hundred processes on two cores, the one that reads a message sent before a
+        move can wait that long for a core), twice that in the first two steps, when a swarm
+        starting up is at its slowest. By the swarm's size, not its pace: steps slowed by lost
+        tokens would lengthen a pace-based grace, and that the steps again."""
+        robots = self.config.robots if self.config is not None else 0
+        per_robot = GRACE_PER_ROBOT * (2 if self.steps_seen < 3 else 1) * robots
+        return max(MOVED_GRACE * wait_s, per_robot)
 
     def parts_for(self, step: int, sched: Schedule, belief: Belief, vbin: bool, lo: float, hi: float,
                   wait_s: float) -> tuple[Token, list[int], list[int]]:
@@ -384,29 +408,34 @@ class RobotProcess:
         parents = sched.parents[self.robot]
         t0 = time.monotonic()
         check_at = t0 + wait_s
-        around: set[int] = set()
+        around: dict[int, str] = {}  # parent -> why it was gone around
         moved_at: dict[int, float] = {}
         while True:
             missing = [p for p in parents if (step, p) not in self.mail.parts and p not in around]
             if not missing:
                 break
-            if self.mail.latest_step(step + 1) is not None or time.monotonic() - t0 > HOLD_BOUND * wait_s:
-                around.update(missing)
+            if self.mail.latest_step(step + 1) is not None:
+                around.update((p, "the world moved on") for p in missing)
                 break
-            around.update(p for p in missing if self.mail.gone(p))
+            if time.monotonic() - t0 > HOLD_BOUND * wait_s:
+                around.update((p, "held too long") for p in missing)
+                break
+            around.update((p, "gone") for p in missing if self.mail.gone(p))
             now = time.monotonic()
             if now >= check_at:
                 made = self.moves_made(step)
                 for p in missing:
                     if p in made:
                         moved_at.setdefault(p, now)
-                around.update(p for p in missing if p in moved_at and now - moved_at[p] >= MOVED_GRACE * wait_s)
-                check_at = now + (MOVED_GRACE if moved_at else 1.0) * wait_s
+                grace = self.grace(wait_s)
+                around.update((p, "moved, no part") for p in missing if p in moved_at and now - moved_at[p] >= grace)
+                check_at = now + (grace if moved_at else wait_s)
             self.take_one(min(max(check_at - time.monotonic(), 0.001), 0.1))  # any inbox item wakes it up
         gone_around = [p for p in parents if p in around]
         moves: dict[int, P.MoveMsg] = {}
         if gone_around:
-            log.warning("robot %d: step %d: went around %s (no part from them)", self.robot, step, gone_around)
+            log.warning("robot %d: step %d: went around %s", self.robot, step,
+                        ", ".join(f"{p} ({around[p]})" for p in gone_around))
             env = self.bus.query(P.key_moves_query(self.bus.run), P.SenseRequest(self.robot, step), P.MovesMsg,
                                  timeout=1.0)
             if env is not None and env.msg.step == step:
@@ -469,30 +498,35 @@ class RobotProcess:
         log.warning("robot %d: resynchronised at step %d", self.robot, step)
         return resynced(st, self.robot, shape, config.bin)
 
-    def faulted(self, step: int, to: list[int]) -> bool:
-        """Fault injection on what this robot hands on at ``step``: True when it is dropped (one
-        draw a step), after the injected delay otherwise."""
+    def hand_on(self, step: int, to: list[int], send: Callable[[], None]) -> None:
+        """Call ``send()`` to hand this step's token or parts on to ``to``, through the decision-chain
+        faults: dropped (one draw a step), or sent after the injected delay by :meth:`take_one`
+        (delayed in transit: the move goes to the world meanwhile)."""
         f = self.faults
         if f.drop_token > 0 and rng_for(int(self.config.seed), step, self.robot, Purpose.FAULT).random() < f.drop_token:
             log.warning("robot %d: step %d: fault injection dropped the token to robot(s) %s", self.robot, step, to)
-            return True
-        if f.delay_token_ms > 0:
-            time.sleep(f.delay_token_ms / 1e3)
-        return False
+        elif f.delay_token_ms > 0:
+            self.later.append((time.monotonic() + f.delay_token_ms / 1e3, send))
+        else:
+            send()
 
     def send_token(self, token: Token, succ: int, shape) -> None:
-        if self.faulted(token.step, [succ]):
-            return
         msg = token_to_msg(token, succ, shape)
-        self.bus.publish(P.key_token(self.bus.run, succ), msg)
-        self.chain.handed_on(msg)
+
+        def send() -> None:
+            self.bus.publish(P.key_token(self.bus.run, succ), msg)
+            self.chain.handed_on(msg)
+        self.hand_on(token.step, [succ], send)
 
     def send_parts(self, part: Part, step: int, children: list[int]) -> None:
         """Local chains: this decision's part to each robot that waits for it."""
-        if not children or self.faulted(step, children):
-            return
-        for c in children:
-            self.bus.publish(P.key_part(self.bus.run, self.robot, c), part_to_msg(part, step, c))
+        msgs = [(P.key_part(self.bus.run, self.robot, c), part_to_msg(part, step, c)) for c in children]
+
+        def send() -> None:
+            for key, msg in msgs:
+                self.bus.publish(key, msg, once=True)
+        if msgs:
+            self.hand_on(step, children, send)
 
     # -- the run ---------------------------------------------------------------------------
     def run(self) -> int:
@@ -533,6 +567,7 @@ class RobotProcess:
             if isinstance(ev, P.DoneMsg) or ev.final:
                 return 0
             k = ev.step
+            self.steps_seen += 1
             positions = np.array(ev.positions, dtype=np.int64)
             here = (int(positions[self.robot][0]), int(positions[self.robot][1]))
             alive = np.array(ev.alive, bool)
@@ -589,11 +624,13 @@ class RobotProcess:
             rx_before = rx
             self.last_move = P.MoveMsg(self.robot, k, decision.next_cell(here), list(decision.path), timing,
                                        around, kept)
-            self.bus.publish(P.key_move(run, self.robot), self.last_move)
+            # what the robots after it wait for goes first: once its move is at the world, a token or
+            # part that has not come is lost (or a fault delays it), not on its way
             if separation is not None:
                 self.send_parts(part_of(token, self.robot, here, vbin_radius), k, sched.children[self.robot])
             elif sched.children[self.robot]:
                 self.send_token(token, sched.children[self.robot][0], shape)
+            self.bus.publish(P.key_move(run, self.robot), self.last_move)
             self.mail.forget_before(k + 1)
             self.chain.forget_before(k - 1)  # a peer may still ask about this step and the one before
             step = k + 1

@@ -172,8 +172,19 @@ class Bus:
         with self._rx_lock:
             return self.rx_bytes, self.rx_msgs
 
-    def publish(self, key: str, msg: Any) -> bytes:
+    def publish(self, key: str, msg: Any, once: bool = False) -> bytes:
+        """Encode and put ``msg`` on ``key``. A key the process puts on every step has a declared
+        publisher; one it puts on now and then (``once``: a part to this step's neighbour) is put
+        on the session directly, so that no declaration for it travels to the router and stays."""
         payload = self.encoder.encode(msg)
+        if once:
+            try:
+                self.session.put(key, payload, congestion_control=zenoh.CongestionControl.BLOCK)
+            except zenoh.ZError as e:
+                if not self._closed:
+                    raise
+                log.debug("put after close dropped: %s", e)
+            return payload
         pub = self._publishers.get(key)
         if pub is None:
             pub = self.session.declare_publisher(key, congestion_control=zenoh.CongestionControl.BLOCK,

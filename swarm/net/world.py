@@ -360,7 +360,7 @@ def main(connect: list[str], run: str, scenario: Scenario, algorithm: str, confi
         bus.publish(P.key_done(run), P.DoneMsg({}, ok=False, reason=str(e)))
         code = 1
     try:
-        time.sleep(0.2)  # let the last message leave before the session closes
+        time.sleep(1.0)  # let the last message (the result: large in a big swarm) leave before the session closes
     finally:
         bus.close()
     return code

@@ -31,12 +31,10 @@ import numpy as np
 from swarm.core.metrics import run_metrics
 from swarm.planners import PlannerConfig, make_planner
 from swarm.sim import simulate
-from tools.bench.options import (BenchError, check_loadable, check_trials, jsonable_args, require_local_chains,
-                                 resolve_algorithms, resolve_jobs, typed_command)
-from tools.bench.rows import MAP_SEED_BASE, Row, resolve_rows, twin_groups
-from tools.bench.tables import DASH, _grid_text, table_heading
+from tools.bench.options import jsonable_args, require_local_chains, typed_command
+from tools.bench.rows import MAP_SEED_BASE, Row, twin_groups
+from tools.bench.tables import DASH, _grid_text, resolve_table_options, table_heading
 from tools.bench.trials import grid_of, progress, run_tasks
-from tools.commands import planner_config
 from world.maps import reachable_mask
 from world.scenario import build_scenario
 
@@ -183,14 +181,7 @@ def format_markdown(tables: Sequence[int], rows: Sequence[Row], summaries: Seque
 def run(args: argparse.Namespace) -> int:
     """The tables' rows with each chain mode, as ``args`` ask: print the comparison, write its files."""
     started = time.perf_counter()
-    check_trials(args)
-    if args.chunk <= 0:
-        raise BenchError(f"--chunk must be >= 1, got {args.chunk}")
-    jobs = resolve_jobs(args)
-    tables, rows = resolve_rows(args)
-    algorithms = resolve_algorithms(args.algorithms, ["proposed"])
-    check_loadable(algorithms)
-    config = planner_config(args)
+    jobs, tables, rows, algorithms, config = resolve_table_options(args, ["proposed"])
     require_local_chains(algorithms, config)
 
     work = []

@@ -377,17 +377,24 @@ def plot_fig7(path: Path, table: int, rows: Sequence[Row], summaries: Sequence[d
 
 
 
-def run(args: argparse.Namespace) -> int:
-    """Tables III/IV as ``args`` ask: print them, write the CSV, Markdown, JSON and figures."""
-    started = time.perf_counter()
+def resolve_table_options(args: argparse.Namespace, default_algorithms: Sequence[str]):
+    """The options the tables and the chains comparison share, checked: (jobs, tables, rows,
+    algorithms, config)."""
     check_trials(args)
     if args.chunk <= 0:
         raise BenchError(f"--chunk must be >= 1, got {args.chunk}")
     jobs = resolve_jobs(args)
     tables, rows = resolve_rows(args)
-    algorithms = resolve_algorithms(args.algorithms, ALGORITHMS)
+    algorithms = resolve_algorithms(args.algorithms, default_algorithms)
     config = planner_config(args)
     check_loadable(algorithms)
+    return jobs, tables, rows, algorithms, config
+
+
+def run(args: argparse.Namespace) -> int:
+    """Tables III/IV as ``args`` ask: print them, write the CSV, Markdown, JSON and figures."""
+    started = time.perf_counter()
+    jobs, tables, rows, algorithms, config = resolve_table_options(args, ALGORITHMS)
 
     tasks = []
     for row, twins in twin_groups(rows):

@@ -40,6 +40,7 @@ MOVED_GRACE = 0.4  # after the holder's move is seen at the world, for its token
 GRACE_PER_ROBOT = 0.01  # s: the same on a loaded machine, per robot of the swarm (RobotProcess.grace)
 HOLD_BOUND = 40.0  # a holder that answers but holds its input this long (10 deadlines) is skipped
 ASK_MAX = 4.0  # the longest pause between asks about a slow holder
+ASK_PER_HOP_S = 0.02  # s: a robot n-th in the order first asks after n of these, if that is longer than its wait
 
 
 class RobotError(RuntimeError):
@@ -327,7 +328,9 @@ class RobotProcess:
         """(the token this robot plans on, the robots the chain went around for it, those of them
         whose moves it kept clear of): normally its predecessor's token, around nobody.
 
-        Only its own token comes to a robot. When it has waited ``wait_s`` for it, or a robot
+        Only its own token comes to a robot. When it has waited ``wait_s`` for it (or, n-th in
+        the order, n ``ASK_PER_HOP_S``: in a long chain on a loaded machine every robot asking
+        after ``wait_s`` is a storm of queries that slows the chain it waits for), or a robot
         before it goes away, it asks where the chain is (:meth:`locate`): the *holder* is the
         latest robot before it that has received its input. A holder is skipped when it is
         *stuck*: gone (its liveliness went: killed, or frozen past its lease), or it made its move
@@ -345,7 +348,7 @@ class RobotProcess:
             self.chain.started(step)
             return Token(step, order), [], []
         t0 = time.monotonic()
-        ask_at = t0 + wait_s
+        ask_at = t0 + max(wait_s, me * ASK_PER_HOP_S)  # the chain has ``me`` hops to make first
         every = wait_s  # the pause between asks about a slow holder: doubles up to ASK_MAX wait_s
         gone = self.mail.gone
         seen_gone: set[int] = set()

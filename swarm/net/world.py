@@ -45,7 +45,8 @@ RESUME_SETTLE_S = 0.5  # a resumed world first hears which robots are still ther
 # The wait for a step's moves follows the swarm's pace (a loaded machine is slow, not faulty):
 PACE_STEPS = 9  # the recent steps whose median duration sets the pace ...
 PACE_FACTOR = 4.0  # ... the wait is this many of them, never less than the configured deadline ...
-PACE_CAP_DEADLINES = 8.0  # ... nor more than this many deadlines (below the supervisor's stall limit)
+PACE_CAP_DEADLINES = 8.0  # ... nor more than this many deadlines (below the supervisor's stall limit) ...
+CAP_PER_ROBOT_S = 0.1  # ... plus this per robot: the paper's chain has a hop per robot (12.8 s more at 128)
 START_DEADLINES = 8.0  # the first step a world process runs (imports, first decisions, resyncs)
 
 
@@ -207,12 +208,22 @@ class WorldProcess:
     def move_wait_s(self) -> float:
         """How long a step waits for its moves: the configured deadline, or ``PACE_FACTOR`` times
         the median of the recent steps' durations when the swarm runs slower than that (a loaded
-        machine), at most ``PACE_CAP_DEADLINES`` deadlines; the first step this process runs
-        (start-up, a resume) gets ``START_DEADLINES``, within the join timeout."""
+        machine), at most :meth:`cap_s`; the first step this process runs (start-up, a resume)
+        gets ``START_DEADLINES`` and the per-robot allowance, within the join timeout."""
         if not self.paces:
-            return max(self.deadline_s, min(START_DEADLINES * self.deadline_s, self.start_timeout_s))
+            return max(self.deadline_s, min(START_DEADLINES * self.deadline_s + self.per_robot_s(),
+                                            self.start_timeout_s))
         pace = PACE_FACTOR * float(np.median(self.paces))
-        return max(self.deadline_s, min(pace, PACE_CAP_DEADLINES * self.deadline_s))
+        return max(self.deadline_s, min(pace, self.cap_s()))
+
+    def per_robot_s(self) -> float:
+        return CAP_PER_ROBOT_S * self.n
+
+    def cap_s(self) -> float:
+        """The longest a step waits for its moves: ``PACE_CAP_DEADLINES`` deadlines, and
+        ``CAP_PER_ROBOT_S`` more per robot (within the supervisor's stall limit, 10 deadlines and
+        0.25 s per robot)."""
+        return PACE_CAP_DEADLINES * self.deadline_s + self.per_robot_s()
 
     def collect_moves(self) -> dict[int, P.MoveMsg]:
         """Moves of the robots counted in this step, until all are in or the wait
@@ -224,7 +235,7 @@ class WorldProcess:
         wait = self.move_wait_s()
         start = time.monotonic()
         deadline = start + wait
-        cap = start + max(wait, PACE_CAP_DEADLINES * self.deadline_s)
+        cap = start + max(wait, self.cap_s())
         present = counted & self.present
         while not counted & self.present <= set(moves):
             now = time.monotonic()

@@ -10,6 +10,7 @@ from types import SimpleNamespace
 
 from swarm.net import protocol as P
 from swarm.net import robot as R
+from swarm.net import supervisor as S
 from swarm.net import world as W
 from swarm.planners.config import PlannerConfig
 from world.scenario import build_scenario
@@ -22,7 +23,7 @@ def test_the_move_wait_follows_the_pace_within_bounds() -> None:
     world = W.WorldProcess(SimpleNamespace(run="test", limits=None), build_scenario(
         "random:12x10:seed=3", robots=3, steps=5, seed=1), "random", PlannerConfig(), deadline_s=1.0,
         start_timeout_s=60.0)
-    assert world.move_wait_s() == W.START_DEADLINES * 1.0  # start-up: more room, bounded
+    assert world.move_wait_s() == W.START_DEADLINES * 1.0 + 3 * W.CAP_PER_ROBOT_S  # start-up: more room, bounded
     world.start_timeout_s = 3.0
     assert world.move_wait_s() == 3.0  # ... within the join timeout
     world.paces = [0.01, 0.02, 0.03]
@@ -30,7 +31,8 @@ def test_the_move_wait_follows_the_pace_within_bounds() -> None:
     world.paces = [0.4, 0.5, 9.0]
     assert world.move_wait_s() == W.PACE_FACTOR * 0.5  # a loaded machine: its measured pace
     world.paces = [20.0, 30.0]
-    assert world.move_wait_s() == W.PACE_CAP_DEADLINES * 1.0  # never unbounded
+    assert world.move_wait_s() == W.PACE_CAP_DEADLINES * 1.0 + 3 * W.CAP_PER_ROBOT_S  # never unbounded
+    assert world.cap_s() < S.STALL_DEADLINES * 1.0 + S.STALL_PER_ROBOT_S * 3  # below the supervisor's stall limit
 
 
 class Swarm:

@@ -2,9 +2,10 @@
 
 Each step: wait for the world's step event and its observations of every robot (one message)
 -> merge them -> BIN update -> the decision chain (wait for the predecessor's token, or start
-it) -> send the move to the world and the token to the successor. A robot receives only its own
-token; where the chain is, when a token is late, it asks the robots before it (each serves what
-it holds) and the world (the moves so far).
+it) -> send the token to the successor, then the move to the world. A robot receives only its
+own token; where the chain is, when a token is late, it asks the robots before it (each serves
+what it holds) and the world (the moves so far). Under local chains (swarm.core.chains) it waits
+for a part from each of its parents instead, and sends its own to each robot that waits for it.
 The maths is the core's (swarm.core.belief, swarm.core.cooperation, swarm.planners): this module only adds
 transport and waiting, so the paths equal `swarm sim`'s.
 """
@@ -334,7 +335,7 @@ class RobotProcess:
         before it goes away, it asks where the chain is (:meth:`locate`): the *holder* is the
         latest robot before it that has received its input. A holder is skipped when it is
         *stuck*: gone (its liveliness went: killed, or frozen past its lease), or it made its move
-        (the world has it) but its token has not come ``MOVED_GRACE`` wait_s later (a fault lost
+        (the world has it) but its token has not come a :meth:`grace` later (a fault lost
         or delays it), or it has held its input for ``HOLD_BOUND`` wait_s (10 deadlines), or the
         world moved on to the next step meanwhile. A holder that is only slow (a loaded machine:
         alive, still deciding) is waited for and asked again, with a backoff. It is skipped by the
@@ -405,7 +406,7 @@ class RobotProcess:
         """Local chains: (the token this robot plans on, the parents it went around, those of them
         whose moves it kept clear of). It waits for a part from each parent; a parent is gone
         around when its liveliness went, or when it made its move (the world has it) and its part
-        has not come ``MOVED_GRACE`` wait_s later, or after ``HOLD_BOUND`` wait_s, or when the world
+        has not come a :meth:`grace` later, or after ``HOLD_BOUND`` wait_s, or when the world
         moved on to the next step. A parent that is alive and has not moved is waiting for its
         own parents or deciding: it is waited for (the world's deadline bounds it)."""
         parents = sched.parents[self.robot]

@@ -8,6 +8,8 @@ import queue
 import time
 from types import SimpleNamespace
 
+import pytest
+
 from swarm.net import protocol as P
 from swarm.net import robot as R
 from swarm.net import supervisor as S
@@ -128,3 +130,16 @@ def test_a_world_that_moved_on_ends_the_wait() -> None:
     t = time.monotonic()
     _, around, _ = robot.token_for(0, [0, 1], SHAPE, -1.0, 1.0, WAIT)
     assert around == [0] and time.monotonic() - t < 3 * WAIT
+
+
+def test_the_grace_for_a_trailing_token_grows_with_the_swarm() -> None:
+    """A token may trail its sender's move a tenth of the deadline in a small swarm; in a large
+    one (a hundred processes on two cores) 10 ms a robot, twice that in the first two steps."""
+    wait = 0.25  # a quarter of the default 1 s deadline
+    robot = robot_1(Swarm())
+    robot.config = SimpleNamespace(robots=4)
+    assert robot.grace(wait) == R.MOVED_GRACE * wait
+    robot.config = SimpleNamespace(robots=128)
+    assert robot.grace(wait) == pytest.approx(2 * R.GRACE_PER_ROBOT * 128)
+    robot.steps_seen = 3
+    assert robot.grace(wait) == pytest.approx(R.GRACE_PER_ROBOT * 128)

@@ -35,7 +35,7 @@ import numpy as np
 
 from swarm.core.belief import Belief
 from swarm.core.chains import Schedule, part_of, schedule
-from swarm.core.cooperation import Token, decision_order
+from swarm.core.cooperation import Token
 from swarm.core.geometry import heading_of
 from swarm.net import protocol as P
 from swarm.net.recording_format import KIND_LIVELINESS, liveliness_alive
@@ -190,11 +190,8 @@ def verify(rec: Recording) -> Verification:
             for j in live:
                 beliefs[i].apply(observation_of(inputs.observations[j]))
             beliefs[i].update_bin()
-        if separation is None:
-            order = decision_order(positions, seed, k, alive)
-        else:
-            sched = schedule(positions, seed, k, alive, separation)
-            order = sched.order
+        sched = schedule(positions, seed, k, alive, separation)  # separation None: Algorithm 4's chain
+        order = sched.order
         for idx, r in enumerate(order):
             if r not in inputs.moves:  # it never decided (it died or froze): the chain went around it
                 out.skipped.append((k, r))
@@ -243,7 +240,7 @@ def verify(rec: Recording) -> Verification:
                 recorded = inputs.tokens.get(succ)
                 if recorded is not None:
                     out.tokens += 1
-                    diff = tokens_equal(token_to_msg(token, succ, shape), recorded)
+                    diff = tokens_equal(token_to_msg(token, succ), recorded)
                     if diff:
                         out.mismatches.append(f"step {k}: the token robot {r} handed to robot {succ} differs in {diff}")
     return out

@@ -20,7 +20,7 @@ Every cell a robot reads was last written, in the single chain run in schedule o
 robot within the separation, i.e. by a parent, whose part holds that cell's value then. So
 each robot plans on exactly the token the single chain in schedule order hands it, and
 `swarm sim` runs that single chain: `launch` == `sim` holds with local chains too. The critical
-path, the longest run of parents (:attr:`Schedule.hops`), is at most the number of waves.
+path, the longest run of parents (:attr:`Schedule.hops`), is the number of waves.
 """
 
 from __future__ import annotations
@@ -59,11 +59,11 @@ class Schedule:
     """One step's decisions: ``order`` (the single chain they are equivalent to), each robot's
     ``parents[r]`` (the earlier robots of ``order`` it waits for, in that order) and
     ``children[r]`` (the later ones that wait for it), and the critical path in :attr:`hops`
-    (robots). Built by :func:`schedule`; a robot process asks only about itself, so parents,
-    children and hops are worked out when asked."""
+    (robots). Built by :func:`schedule`; a robot process asks only about itself, so its parents and
+    children are worked out when asked."""
 
     def __init__(self, order: list[int], ids: list[int] | None = None, near: np.ndarray | None = None,
-                 place: np.ndarray | None = None) -> None:
+                 place: np.ndarray | None = None, waves: int | None = None) -> None:
         self.order = order
         # the single chain when ``near`` is None; else near[i, j]: robots ids[i] and ids[j] (Algorithm
         # 4's order) are within reach, and place[i] is where ids[i] stands in ``order``
@@ -71,7 +71,9 @@ class Schedule:
         self._index = {r: i for i, r in enumerate(order if near is None else self._ids)}
         self.parents = _Edges(self, earlier=True)
         self.children = _Edges(self, earlier=False)
-        self._hops: int | None = None
+        # the critical path: one robot a wave (a robot's wave is the lowest its earlier neighbours
+        # leave, so it has a parent in every wave below its own, and none in its own)
+        self.hops = len(order) if near is None else (waves or 0)
 
     def edges(self, robot: int, earlier: bool) -> list[int]:
         i = self._index[robot]
@@ -80,16 +82,6 @@ class Schedule:
         nb = np.flatnonzero(self._near[i])
         nb = nb[self._place[nb] < self._place[i]] if earlier else nb[self._place[nb] > self._place[i]]
         return [self._ids[j] for j in nb[np.argsort(self._place[nb])].tolist()]
-
-    @property
-    def hops(self) -> int:
-        """The longest run of robots each waiting for the one before (the single chain: all)."""
-        if self._hops is None:
-            depth: dict[int, int] = {}
-            for r in self.order:
-                depth[r] = 1 + max((depth[p] for p in self.parents[r]), default=0)
-            self._hops = max(depth.values(), default=0)
-        return self._hops
 
 
 class _Edges:
@@ -136,7 +128,7 @@ def schedule(positions: np.ndarray, seed: int, step: int, alive: np.ndarray | No
     rank = np.lexsort((np.arange(n), np.array(wave)))  # by wave, then by place in Algorithm 4's order
     place = np.empty(n, np.int64)
     place[rank] = np.arange(n)
-    return Schedule([order[i] for i in rank.tolist()], order, near, place)
+    return Schedule([order[i] for i in rank.tolist()], order, near, place, max(wave, default=-1) + 1)
 
 
 @dataclass(frozen=True)

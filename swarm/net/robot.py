@@ -48,7 +48,7 @@ class RobotError(RuntimeError):
     """The run cannot go on for this robot (no world, timeout); one line for the user."""
 
 
-def token_to_msg(token: Token, to: int, shape: tuple[int, int]) -> P.TokenMsg:
+def token_to_msg(token: Token, to: int) -> P.TokenMsg:
     return P.TokenMsg(token.step, to, list(token.order), [(r, c[0], c[1]) for r, c in token.decided.items()],
                       list(token.planned),
                       None if token.vbin_Q is None else P.pack_float_grid(token.vbin_Q),
@@ -440,20 +440,21 @@ class RobotProcess:
         if gone_around:
             log.warning("robot %d: step %d: went around %s", self.robot, step,
                         ", ".join(f"{p} ({around[p]})" for p in gone_around))
-            env = self.bus.query(P.key_moves_query(self.bus.run), P.SenseRequest(self.robot, step), P.MovesMsg,
-                                 timeout=1.0)
-            if env is not None and env.msg.step == step:
-                moves = {m.robot: m for m in env.msg.moves if m.robot in around}
+            moves = {r: m for r, m in self.world_moves(step).items() if r in around}
         parts = {p: self.mail.parts[(step, p)] for p in parents if p not in around}
         token = token_of_parts(step, sched, self.robot, belief, vbin, parts, gone_around, moves, lo, hi)
         return token, gone_around, [p for p in gone_around if p in moves]
 
-    def moves_made(self, step: int) -> set[int]:
-        """The robots whose move of ``step`` the world has (empty when it does not answer, or is
-        at another step)."""
+    def world_moves(self, step: int) -> dict[int, P.MoveMsg]:
+        """The moves of ``step`` the world has, by robot (none when it does not answer, or is at
+        another step)."""
         env = self.bus.query(P.key_moves_query(self.bus.run), P.SenseRequest(self.robot, step), P.MovesMsg,
                              timeout=1.0)
-        return set() if env is None or env.msg.step != step else {m.robot for m in env.msg.moves}
+        return {} if env is None or env.msg.step != step else {m.robot: m for m in env.msg.moves}
+
+    def moves_made(self, step: int) -> set[int]:
+        """The robots whose move of ``step`` the world has."""
+        return set(self.world_moves(step))
 
     def locate(self, step: int, order: list[int], me: int, t0: float,
                wait_s: float) -> tuple[int, P.TokenMsg | None, float] | P.TokenMsg:
@@ -486,10 +487,7 @@ class RobotProcess:
         (what :meth:`token_for` returns; the move names both lists, so replay can rebuild the
         token), keeping clear of the moves they made, which the world has."""
         around = order[j:me]
-        env = self.bus.query(P.key_moves_query(self.bus.run), P.SenseRequest(self.robot, step), P.MovesMsg,
-                             timeout=1.0)
-        moves = {} if env is None or env.msg.step != step else {m.robot: m for m in env.msg.moves
-                                                                 if m.robot in around}
+        moves = {r: m for r, m in self.world_moves(step).items() if r in around}
         log.warning("robot %d: step %d: went around %s in the decision chain", self.robot, step, around)
         kept = [r for r in around if r in moves]
         return token_around(step, order, held, around, moves, shape, lo, hi), around, kept
@@ -514,8 +512,8 @@ class RobotProcess:
         else:
             send()
 
-    def send_token(self, token: Token, succ: int, shape) -> None:
-        msg = token_to_msg(token, succ, shape)
+    def send_token(self, token: Token, succ: int) -> None:
+        msg = token_to_msg(token, succ)
 
         def send() -> None:
             self.bus.publish(P.key_token(self.bus.run, succ), msg)
@@ -633,7 +631,7 @@ class RobotProcess:
             if separation is not None:
                 self.send_parts(part_of(token, self.robot, here, vbin_radius), k, sched.children[self.robot])
             elif sched.children[self.robot]:
-                self.send_token(token, sched.children[self.robot][0], shape)
+                self.send_token(token, sched.children[self.robot][0])
             self.bus.publish(P.key_move(run, self.robot), self.last_move)
             self.mail.forget_before(k + 1)
             self.chain.forget_before(k - 1)  # a peer may still ask about this step and the one before

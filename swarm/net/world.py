@@ -46,6 +46,7 @@ RESUME_SETTLE_S = 0.5  # a resumed world first hears which robots are still ther
 PACE_STEPS = 9  # the recent steps whose median duration sets the pace ...
 PACE_FACTOR = 4.0  # ... the wait is this many of them, never less than the configured deadline ...
 PACE_CAP_DEADLINES = 8.0  # ... nor more than this many deadlines (below the supervisor's stall limit) ...
+LINGER_S, LINGER_PER_ROBOT_S = 0.2, 0.005  # after the result, before closing: 0.84 s at 128 robots
 CAP_PER_ROBOT_S = 0.1  # ... plus this per robot: the paper's chain has a hop per robot (12.8 s more at 128)
 START_DEADLINES = 8.0  # the first step a world process runs (imports, first decisions, resyncs)
 
@@ -371,7 +372,8 @@ def main(connect: list[str], run: str, scenario: Scenario, algorithm: str, confi
         bus.publish(P.key_done(run), P.DoneMsg({}, ok=False, reason=str(e)))
         code = 1
     try:
-        time.sleep(1.0)  # let the last message (the result: large in a big swarm) leave before the session closes
+        # let the last message leave before the session closes: the result grows with the swarm
+        time.sleep(min(LINGER_S + LINGER_PER_ROBOT_S * scenario.robots, 1.0))
     finally:
         bus.close()
     return code

@@ -43,4 +43,4 @@ def make_planner(name: str, config: PlannerConfig | None = None) -> Planner:
 
 
 __all__ = ["ALGORITHMS", "Decision", "DecisionContext", "Planner", "PlannerConfig", "REGISTRY",
-           "UnknownAlgorithm", "check_chains", "make_planner", "planner_class", "take_turn"]
+           "UnknownAlgorithm", "make_planner", "planner_class", "take_turn"]

@@ -90,7 +90,8 @@ class Planner(ABC):
 
     def separation(self) -> int | None:
         """The distance beyond which robots decide at once under ``--chains local`` (None: the
-        single chain, the paper's, or what this planner needs). Checked by :func:`check_chains`."""
+        single chain, the paper's, or what this planner needs; :func:`check_chains`, which
+        ``make_planner`` runs, refuses local chains to a planner without them)."""
         if self.config.chains != "local":
             return None
         reach = self.token_reach()

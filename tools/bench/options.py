@@ -14,7 +14,7 @@ import shlex
 import sys
 from typing import Sequence
 
-from swarm.planners import ALGORITHMS, PlannerConfig, check_chains, planner_class
+from swarm.planners import ALGORITHMS, PlannerConfig, make_planner, planner_class
 from swarm.planners.config import OptionError
 
 DEFAULT_OUT = "out/bench"
@@ -95,10 +95,7 @@ def require_local_chains(algorithms: Sequence[str], config: PlannerConfig) -> No
     if config.chains != "local":
         return
     for name in algorithms:
-        try:
-            check_chains(planner_class(name)(config))
-        except OptionError as e:
-            raise BenchError(str(e)) from None
+        make_planner(name, config)  # OptionError (one line, exit 2) when it has no local chains
 
 
 def check_loadable(algorithms: Sequence[str]) -> None:

@@ -140,14 +140,15 @@ def add_costs(row: SwarmRow, sup: Supervisor, timing: list[dict[str, float]],
     if res.robot_hwm_kb:
         row.rss_max_mb = max(res.robot_hwm_kb) / 1024
         row.rss_median_mb = float(np.median(res.robot_hwm_kb)) / 1024
-    # a step no move reached the world in time has 0 for every robot key: no measurement
+    # a step no move reached the world in time has 0 for every robot key: no measurement; the
+    # world's step timing holds the busiest robot's count (the largest over the robots)
     rx = {k: float(np.median([t[k] for t in timing if t.get(k, 0) > 0])) for k in RX_KEYS
           if any(t.get(k, 0) > 0 for t in timing)}
     row.rx = rx or None
     if row.chains == "single":  # one chain through every robot counted in
         hops = [n for k, n in sorted(sup.alive_per_step.items()) if k < row.steps]  # the final event decides nothing
-    else:  # the schedule's critical path: the swarm's when its paths are sim's (row.identical)
-        hops = list(sim_hops or [])[:row.steps]
+    else:  # the schedule's critical path: the swarm's only when its paths are sim's
+        hops = list(sim_hops or [])[:row.steps] if row.identical else []
     if hops:
         row.hops = float(np.median(hops))
         if row.hops > 0 and np.isfinite(row.median["chain_ms"]):

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import argparse
 
-from swarm.planners import REGISTRY, UnknownAlgorithm, check_chains, make_planner, planner_class
+from swarm.planners import REGISTRY, UnknownAlgorithm, make_planner, planner_class
 from swarm.planners.config import OptionError, PlannerConfig, config_from_args
 from world.maps import MapError
 from world.scenario import Scenario, ScenarioError, build_scenario
@@ -21,12 +21,12 @@ def planner_config(args: argparse.Namespace) -> PlannerConfig:
     config = config_from_args(args, tuple(REGISTRY))
     for name in config.options:
         try:
-            make_planner(name, config)  # a bad knob is a one-line error now, not in a robot process
+            planner_class(name)(config)  # a bad knob is a one-line error now, not in a robot process
         except (ValueError, TypeError) as e:
             raise OptionError(f"--set: {e}") from None
     algorithm = getattr(args, "algorithm", None)
     if config.chains != "single" and algorithm in REGISTRY:
-        check_chains(planner_class(algorithm)(config))
+        make_planner(algorithm, config)  # OptionError when the planner has no local chains
     return config
 
 

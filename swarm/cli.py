@@ -30,6 +30,8 @@ COMMANDS: dict[str, str] = {
     "record": "swarm.net.commands.record:run",
     "world": "swarm.net.commands.world:run",
     "robot": "swarm.net.commands.robot:run",
+    "router": "swarm.net.commands.router:run",
+    "credentials": "swarm.net.commands.credentials:run",
     "replay": "tools.commands.replay:run",
     "recover": "tools.commands.recover:run",
     "analyse": "tools.analyse:run",
@@ -62,10 +64,17 @@ def add_scenario_arguments(p: argparse.ArgumentParser) -> None:
     g.add_argument("--json", default=None, metavar="OUT", help="write the run result (binswarm.run/1) to OUT")
 
 
+CREDENTIALS_HELP = ("directory of the run's credentials: ca.pem and this process's ROLE.pem and ROLE.key "
+                    "(`swarm credentials issue`); read from files only, never from the command line or the "
+                    "environment. Needed for tls/ endpoints")
+
+
 def add_bus_arguments(p: argparse.ArgumentParser, run_help: str = "run id") -> None:
-    """--connect and --run, for the processes that join a run's bus."""
-    p.add_argument("--connect", action="append", required=True, metavar="tcp/HOST:PORT", help="router endpoint")
+    """--connect, --run and --credentials, for the processes that join a run's bus."""
+    p.add_argument("--connect", action="append", required=True, metavar="tls/HOST:PORT",
+                   help="router endpoint (tcp/HOST:PORT for an --insecure run)")
     p.add_argument("--run", required=True, help=run_help)
+    p.add_argument("--credentials", default=None, metavar="DIR", help=CREDENTIALS_HELP)
 
 
 def build_parser() -> Parser:
@@ -93,11 +102,22 @@ def build_parser() -> Parser:
     add_algorithm_arguments(p)
     p.add_argument("--plot", default=None, metavar="FILE.png", help="write the trajectories plot")
     p.add_argument("--no-files", action="store_true", help="write nothing unless --json/--plot ask for it")
-    p.add_argument("--listen", default=None, metavar="tcp/IP:PORT",
-                   help="router endpoint (default: tcp/127.0.0.1 on a free port); another address lets robots on "
-                        "other machines join")
+    p.add_argument("--listen", default=None, metavar="tls/IP:PORT",
+                   help="router endpoint (default: tls/127.0.0.1 on a free port; tcp/ with --insecure); another "
+                        "address lets robots on other machines join (with --credentials)")
     p.add_argument("--external-robots", action="store_true",
-                   help="start no robots: wait for `swarm robot --connect ... --run RUN --id K` from anywhere")
+                   help="start no robots: wait for `swarm robot --credentials DIR --connect tls/HOST:PORT --run RUN "
+                        "--id K` from anywhere")
+    g = p.add_argument_group("security (default: mutual TLS, access control and signed messages, on loopback too)")
+    g.add_argument("--credentials", default=None, metavar="DIR",
+                   help="the CA made by `swarm credentials init DIR` (multi-host: robots elsewhere hold certificates "
+                        "it issued); default: a fresh CA for this run only, in memory")
+    g.add_argument("--keep-credentials", default=None, metavar="DIR",
+                   help="write the run's certificates and keys into DIR and keep them (default: a private temporary "
+                        "directory, removed at the end)")
+    g.add_argument("--insecure", action="store_true",
+                   help="plain TCP, no access control, no signatures: anyone who reaches the port can read and "
+                        "steer the run (for measuring what security costs)")
     p.add_argument("--run", default=None, metavar="RUN", help="run id (default: time + random suffix)")
     p.add_argument("--deadline", type=float, default=None, metavar="S",
                    help="the least per-step deadline in seconds (default 1; 2 for binswarm, whose re-planning "
@@ -114,8 +134,12 @@ def build_parser() -> Parser:
                    help="inject a fault (repeatable): kill:robotK@STEP, stop:robotK@STEP:DURs, restart:robotK@STEP, "
                         "kill:world@STEP, kill:recorder@STEP, garbage:KEY|all@STEP, drop:vbin:P, delay:vbin:MS")
 
-    p = sub.add_parser("rogue", help="(fault injection) a hostile client flooding a run with garbage")
+    p = sub.add_parser("rogue", help="(fault injection) a hostile client flooding a run with garbage",
+                       description="A hostile client: on every step event it floods the run's keys with garbage, "
+                                   "spoofs and oversized payloads. `swarm launch --fault garbage:KEY|all@STEP` starts "
+                                   "it; in a secured run its certificate admits it but grants it no key.")
     add_bus_arguments(p)
+    p.add_argument("--robots", type=int, default=None, metavar="N", help="robots in the run (default: ask the world)")
     p.add_argument("--key", default="all", help="key expression under the run (e.g. robot/1/obs), or all")
     p.add_argument("--from-step", type=int, default=0, metavar="S", help="start flooding at step S")
     p.add_argument("--seconds", type=float, default=None, help="stop after this long (default: until killed)")
@@ -145,6 +169,33 @@ def build_parser() -> Parser:
     p.add_argument("--timeout", type=float, default=60.0, metavar="S", help="give up after waiting this long (s)")
     p.add_argument("--drop-token", type=float, default=0.0, metavar="P", help="fault injection: lose each token with probability P")
     p.add_argument("--delay-token", type=float, default=0.0, metavar="MS", help="fault injection: delay each token by MS")
+
+    p = sub.add_parser("router", help="a Zenoh router relay for the robots of another host",
+                       description="A relay router for one host of a multi-host swarm: the robots of this host "
+                                   "connect to it, it connects to the run's main router (Zenoh's own routing), and "
+                                   "its access control holds each robot to its own keys where it connects.")
+    p.add_argument("--credentials", required=True, metavar="DIR",
+                   help="ca.pem, router.pem and router.key (`swarm credentials issue DIR --role router --host IP`)")
+    p.add_argument("--listen", required=True, metavar="tls/IP:PORT", help="where this host's robots connect")
+    p.add_argument("--connect", action="append", required=True, metavar="tls/HOST:PORT", help="the main router")
+    p.add_argument("--run", default="*", metavar="RUN", help="admit only this run's keys (default: any run)")
+    p.add_argument("--robots", type=int, default=256, metavar="N",
+                   help="robot ids 0..N-1 that may connect here (default 256)")
+
+    p = sub.add_parser("credentials", help="make a CA and certificates for a multi-host swarm",
+                       description="`init DIR` makes a certificate authority in DIR (ca.pem public, ca.key private, "
+                                   "mode 0600 in a 0700 directory); `issue DIR --role ROLE` makes ROLE.pem and "
+                                   "ROLE.key in DIR (or --out), to copy to the host that runs ROLE.")
+    csub = p.add_subparsers(dest="action", metavar="ACTION", parser_class=Parser, required=True)
+    c = csub.add_parser("init", help="make a CA in DIR")
+    c.add_argument("dir", metavar="DIR")
+    c.add_argument("--force", action="store_true", help="replace a CA already in DIR")
+    c = csub.add_parser("issue", help="issue ROLE's certificate and key from the CA in DIR")
+    c.add_argument("dir", metavar="DIR")
+    c.add_argument("--role", required=True, metavar="ROLE", help="robotK, router, world, recorder or viewer")
+    c.add_argument("--host", action="append", default=[], metavar="IP|NAME",
+                   help="an address a listening process (a router) is reached at (repeatable)")
+    c.add_argument("--out", default=None, metavar="DIR2", help="write the certificate and key there (default DIR)")
 
     p = sub.add_parser("replay", help="re-publish a recording on a fresh bus, or --verify its decisions",
                        description="Re-publish a recorded run through a router of its own (a live subscriber sees "

@@ -25,9 +25,10 @@ and rebuilds from that, without trusting any result the run wrote:
 
 Queries and replies count on their own sequence (they are not published samples, so a recorder
 never sees them); the published sequence has no holes, and every gap is a lost message. A normal
-run has 0 gaps and 0 duplicates for every sender. In a run with a secret, "ours" means signed
-with the run's key (recorded in the metadata): forged or unsigned envelopes are counted apart,
-never against a sender.
+run has 0 gaps and 0 duplicates for every sender. In a secured run "ours" means carrying the
+run's nonce and signed with the sender's certificate, which the run's CA issued for that name
+(both recorded in the metadata; older recordings: the run-wide HMAC secret): forged or unsigned
+envelopes are counted apart, never against a sender (``provenance``).
 
 Outputs: a short summary on stdout; ``--json OUT`` (``binswarm.analysis/1``: the run result's
 ``steps`` and ``coverage`` and much more); ``--plots DIR`` (trajectories, coverage, BIN heatmaps
@@ -56,7 +57,7 @@ from swarm.net.recording_format import KIND_LIVELINESS, KIND_SAMPLE, MAP_ATTACHM
 from swarm.planners.config import config_from_dict
 from swarm.sim import bin_snapshots_from_paths
 from tools.plots import draw_activity, draw_trajectories, pyplot
-from tools.recording import Logged, Recording, RecordingError, RunIndex, read_recording
+from tools.recording import Logged, Provenance, Recording, RecordingError, RunIndex, read_recording
 from world.maps import GridMap, load_map, reachable_mask
 
 FORMAT = "binswarm.analysis/1"
@@ -396,6 +397,15 @@ def _bus(index: RunIndex) -> dict[str, Any]:
             "duplicates": sum(s["duplicates"] for s in senders.values())}
 
 
+def _provenance(prov: Provenance, index: RunIndex) -> dict[str, Any]:
+    """How the run's messages were told from others': Ed25519 signatures checked against the
+    recorded certificates of the run's CA (a secured run), the run-wide HMAC (older recordings), or
+    nothing but the run id and nonce (an --insecure run)."""
+    mode = "certificates" if prov.signed else "hmac" if prov.secret is not None else "none"
+    return {"mode": mode, "certificates": sorted(prov.keys or {}), "refused_certificates": prov.refused,
+            "unsigned_or_forged": index.unattributed.get("unsigned_or_forged", 0)}
+
+
 # ------------------------------------------------------------------------------ the analysis
 
 def analyse_file(path: str | Path) -> Analysis:
@@ -439,6 +449,7 @@ def analyse_recording(rec: Recording) -> Analysis:
                      "100": M.steps_to(cov.free, 1.0), "curve": "free"},
         "timing": _timing(index, events, steps, n, done),
         **_bus(index),
+        "provenance": _provenance(rec.provenance, index),
         "filled_steps": track.filled,
         "checks": _checks(cov, robots, targets, result, result_paths),
     }
@@ -504,6 +515,16 @@ def summary(a: Analysis) -> str:
         f"  messages {tot['count']} ({tot['bytes'] / 1024:.1f} KiB of payload), {tot['invalid']} invalid, "
         f"{tot['liveliness']} liveliness; {len(d['senders'])} senders: {d['gaps']} gaps, {d['duplicates']} duplicates",
     ]
+    pv = d["provenance"]
+    lines.append({"certificates": f"  provenance: every message checked against its sender's certificate "
+                                  f"({len(pv['certificates'])} from the run's CA); {pv['unsigned_or_forged']} "
+                                  "unsigned or forged",
+                  "hmac": f"  provenance: run-wide HMAC (a recording before secured runs); "
+                          f"{pv['unsigned_or_forged']} unsigned or forged",
+                  "none": "  provenance: none (an --insecure run: anyone on its bus could have sent any message)",
+                  }[pv["mode"]])
+    if pv["refused_certificates"]:
+        lines.append("    certificates not taken: " + "; ".join(f"{k}: {v}" for k, v in pv["refused_certificates"].items()))
     for s, v in d["senders"].items():
         if v["gaps"] or v["duplicates"]:
             lines.append(f"    {s}: {v['gaps']} gaps (seq {', '.join(map(str, v['missing'][:10]))}), "

@@ -4,8 +4,8 @@ The file layout is defined beside the recorder, in swarm/net/recording_format.py
 also takes a file whose recorder was killed (no footer or index, a torn last chunk: everything
 before the tear is read) and a run recorded in several segments (read as one, in log-time order).
 
-:class:`RunIndex` walks the records once. Every sample is decoded and validated (its signature
-too when the run has a secret); the valid ones are filed per step -- the step event, the
+:class:`RunIndex` walks the records once. Every sample is decoded and validated (its sender's
+signature too when the run was secured: :class:`Provenance`); the valid ones are filed per step -- the step event, the
 observations per robot, the tokens per receiving robot, under local decision chains the parts
 per (receiving robot, sender), the moves per robot, the state the world served -- and the bus
 accounting is kept on the way: records and bytes per key, samples that did not validate, and
@@ -63,6 +63,7 @@ class Recording:
     map_text: str | None = None
     truncated: bool = False
     segments: int = 1
+    _provenance: Provenance | None = field(default=None, repr=False, compare=False)
 
     @property
     def run(self) -> str:
@@ -85,18 +86,25 @@ class Recording:
 
     @property
     def secret(self) -> bytes | None:
+        """(Recordings made before secured runs) the run-wide HMAC key."""
         text = self.meta.get("secret", "")
         return bytes.fromhex(text) if text else None
 
+    @property
+    def provenance(self) -> Provenance:
+        if self._provenance is None:
+            self._provenance = Provenance.of(self.meta)
+        return self._provenance
+
     def envelopes(self) -> Iterator[tuple[Record, P.Envelope]]:
-        """Every sample that decodes as a valid protocol message, signature included when the
-        run had a secret (others are skipped: garbage, spoofs, foreign runs)."""
-        limits, secret = self.limits(), self.secret
+        """Every sample that decodes as a valid protocol message of the run, signed by its sender
+        when the run was secured (others are skipped: garbage, spoofs, foreign runs)."""
+        limits, prov = self.limits(), self.provenance
         for rec in self.records:
             if rec.kind != KIND_SAMPLE:
                 continue
             try:
-                yield rec, P.decode(rec.data, self.run, rec.topic, limits, secret=secret)
+                yield rec, prov.decode(rec.data, self.run, rec.topic, limits)
             except P.ProtocolError:
                 continue
 
@@ -193,11 +201,11 @@ class RunIndex:
     @classmethod
     def of(cls, rec: Recording) -> RunIndex:
         index = cls()
-        limits, secret = rec.limits(), rec.secret
+        limits, prov = rec.limits(), rec.provenance
         for r in rec.records:
             index._count(r)
             if r.kind == KIND_SAMPLE:
-                index._add_sample(r, rec.run, limits, secret)
+                index._add_sample(r, rec.run, limits, prov)
             elif r.kind == KIND_LIVELINESS:
                 alive = liveliness_alive(r.data)
                 if alive is not None:
@@ -211,12 +219,12 @@ class RunIndex:
         self.first_time = r.log_time if self.first_time is None else min(self.first_time, r.log_time)
         self.last_time = r.log_time if self.last_time is None else max(self.last_time, r.log_time)
 
-    def _add_sample(self, r: Record, run: str, limits: P.Limits, secret: bytes | None) -> None:
+    def _add_sample(self, r: Record, run: str, limits: P.Limits, prov: Provenance) -> None:
         try:
-            env = P.decode(r.data, run, r.topic, limits, secret=secret)
+            env = prov.decode(r.data, run, r.topic, limits)
         except P.ProtocolError:
             self.topics[r.topic].invalid += 1
-            self._attribute(sender_of_invalid(r.data, run, secret))
+            self._attribute(sender_of_invalid(r.data, run, prov))
             return
         self.kinds[env.kind] += 1
         self._attribute((env.sender, env.seq))
@@ -243,30 +251,84 @@ class RunIndex:
         return out
 
 
-def sender_of_invalid(data: bytes, run: str, secret: bytes | None) -> tuple[str, int] | str:
+def sender_of_invalid(data: bytes, run: str, prov: Provenance) -> tuple[str, int] | str:
     """(sender, seq) of a sample that did not validate but is still an envelope of the run (signed
-    by it, when it has a secret), else why it counts for no sender. Read from the raw envelope, so
-    that an invalid message of a sender still shows in its sequence."""
+    by its sender, when the run was secured), else why it counts for no sender. Read from the raw
+    envelope, so that an invalid message of a sender still shows in its sequence."""
     try:
         raw = P.unpack_envelope(data)
     except P.ProtocolError:
         return "not_an_envelope"
-    if raw.get("run") != run:
+    if raw.get("run") != run or (prov.nonce is not None and raw.get("n") != prov.nonce):
         return "foreign_run"
-    if secret is not None and not _is_signed_by(raw, secret):
-        return "unsigned_or_forged"
     sender, seq = raw.get("sender"), raw.get("seq")
+    if not prov.authentic(data, raw, sender):
+        return "unsigned_or_forged"
     if not isinstance(sender, str) or isinstance(seq, bool) or not isinstance(seq, int) or seq < 0:
         return "no_sender_or_seq"
     return sender, seq
 
 
-def _is_signed_by(raw: dict, secret: bytes) -> bool:
-    try:
-        P.check_mac(dict(raw), secret)  # check_mac takes the MAC out of the dict it is given
-        return True
-    except P.ProtocolError:
-        return False
+@dataclass
+class Provenance:
+    """How a recording tells the run's own messages from anyone else's.
+
+    A secured run's metadata carries its nonce and every process's certificate (public): a message
+    is the run's if it carries the nonce and its signature checks out against the certificate of
+    the sender it names, which the run's CA issued for that name. A run recorded before secured
+    runs carries the run-wide HMAC secret instead; an insecure run carries only the nonce."""
+
+    nonce: bytes | None = None
+    secret: bytes | None = None
+    keys: dict[str, Any] | None = None  # sender -> Ed25519 public key; None: signatures not required
+    refused: dict[str, str] = field(default_factory=dict)  # role -> why its certificate was not taken
+
+    @classmethod
+    def of(cls, meta: dict[str, str]) -> Provenance:
+        nonce = bytes.fromhex(meta["nonce"]) if meta.get("nonce") else None
+        secret = bytes.fromhex(meta["secret"]) if meta.get("secret") else None
+        if not meta.get("certificates"):
+            return cls(nonce, secret)
+        from swarm.net.credentials import Authority, CredentialError, load_cert
+
+        pems = json.loads(meta["certificates"])
+        keys, refused = {}, {}
+        try:
+            ca = Authority(load_cert(pems.pop("ca").encode(), "the CA certificate"), None)
+        except (KeyError, CredentialError) as e:
+            return cls(nonce, secret, {}, {"ca": str(e) or "no CA certificate"})
+        for role, pem in pems.items():
+            try:
+                cert = load_cert(pem.encode(), f"certificate of {role}")
+                ca.check(cert, role)
+                keys[role] = cert.public_key()
+            except CredentialError as e:
+                refused[role] = str(e)
+        return cls(nonce, secret, keys, refused)
+
+    @property
+    def signed(self) -> bool:
+        """Whether every message of the run must carry its sender's signature."""
+        return self.keys is not None
+
+    def decode(self, data: bytes, run: str, topic: str, limits: P.Limits) -> P.Envelope:
+        env = P.decode(data, run, topic, limits, secret=self.secret, nonce=self.nonce)
+        if self.keys is not None and not self._signed_by(data, env.sender):
+            raise P.ProtocolError(f"not signed with the certificate of {env.sender}")
+        return env
+
+    def authentic(self, data: bytes, raw: dict, sender: object) -> bool:
+        """Whether an envelope (raw: unpacked) is its sender's, as far as this run can tell."""
+        if self.secret is not None:
+            try:
+                P.check_mac(dict(raw), self.secret)  # check_mac takes the MAC out of the dict it is given
+            except P.ProtocolError:
+                return False
+        return self.keys is None or (isinstance(sender, str) and self._signed_by(data, sender))
+
+    def _signed_by(self, data: bytes, sender: str) -> bool:
+        key = self.keys.get(sender) if self.keys is not None else None
+        return key is not None and P.verify_signature(data, key)
 
 
 # ------------------------------------------------------------------------------ reading

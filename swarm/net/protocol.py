@@ -12,24 +12,36 @@ message's ``check``. ``decode`` adds the envelope: the run id, and that the send
 published on. Anything that fails raises :class:`ProtocolError`, which receivers log and drop.
 
 Ownership of a key is only as good as the sender field, which any client on the bus can write.
-So a run may have a secret (``BINSWARM_SECRET``, hex, handed to the processes through their
-environment by the supervisor, never over the bus): then every envelope carries
-``"mac": HMAC-SHA256(secret, msgpack(envelope without mac))[:16]`` and receivers refuse
-messages without a valid one -- a rogue client cannot speak for a robot.
+A secured run (the default of `swarm launch`) therefore pins it below the application: Zenoh's
+mutual TLS admits only processes holding a certificate of the run's CA (:mod:`swarm.net.credentials`),
+whose common name is the role, and the router's access control (:mod:`swarm.net.acl`) lets each
+common name put only on the keys it owns. A message a receiver gets on ``robot/3/...`` was put by
+the holder of robot3's certificate, and :func:`decode` checks the sender it names against that
+owner: the name is checked against the authenticated identity.
+
+On top of that every envelope of a secured run carries
+- ``"n"``, the run's nonce (random per launch): a message of another run with the same run id
+  is refused, even one put by a legitimate holder of the same CA's certificate;
+- ``"i"``, the sender's incarnation (its start time, ns): with ``seq``, receivers refuse a
+  message on a key that is not newer than the last one from that sender (:class:`Freshness`);
+- ``"sig"``, Ed25519 over msgpack(envelope without sig) with the sender's certificate key, so
+  a recording, which keeps only the certificates, proves who said what (:func:`verify_signature`).
+
+Recordings made before that were signed with a run-wide HMAC secret (``"mac"``); ``decode(...,
+secret=)`` still checks those.
 """
 
 from __future__ import annotations
 
 import hashlib
 import hmac
-import os
 import re
 import sys
 import threading
 import time
 from collections.abc import Iterable
 from dataclasses import dataclass
-from typing import Annotated, Any, ClassVar, Literal, Union
+from typing import Annotated, Any, ClassVar, Literal, Protocol, Union
 
 import msgpack
 import msgspec
@@ -121,9 +133,16 @@ def key_obs(run: str, robot: int | str = "*") -> str:
     return f"{root(run)}/robot/{robot}/obs"
 
 
-def key_token(run: str, robot: int | str = "*") -> str:
-    """Predecessor -> robot: the decision token (VBIN, planned paths), addressed to ``robot``."""
-    return f"{root(run)}/robot/{robot}/token"
+def key_token(run: str, sender: int | str = "*", to: int | str = "*") -> str:
+    """Predecessor -> robot: the decision token (VBIN, planned paths) ``sender`` hands to ``to``.
+    On the sender's own keys, so that the router's access control pins who sent it."""
+    return f"{root(run)}/robot/{sender}/token/{to}"
+
+
+def key_token_legacy(run: str, to: int | str = "*") -> str:
+    """(Recordings made before tokens went on their sender's keys) a token addressed to ``to``,
+    which any robot could put; read, no longer written."""
+    return f"{root(run)}/robot/{to}/token"
 
 
 def key_part(run: str, sender: int | str = "*", to: int | str = "*") -> str:
@@ -166,11 +185,12 @@ def owner_of_key(run: str, key: str) -> str | None:
     parts = key[len(prefix):].split("/")
     if parts[0] == "world":
         return "world"
-    if parts[0] == "robot" and len(parts) == 4 and parts[1].isdigit() and parts[2] == "part" and parts[3].isdigit():
+    if parts[0] == "robot" and len(parts) == 4 and parts[1].isdigit() and parts[2] in ("part", "token") \
+            and parts[3].isdigit():
         return role_of_robot(int(parts[1]))
     if parts[0] == "robot" and len(parts) == 3 and parts[1].isdigit():
         if parts[2] == "token":
-            return "*robot"  # any robot may hand the token to this one
+            return "*robot"  # (legacy recordings) any robot could hand the token to this one
         return role_of_robot(int(parts[1]))
     return None
 
@@ -288,6 +308,7 @@ class RunConfig(Message):
     starts: _upto(100_000, MapCell)
     params: Plain  # {"bin": {...}, "dmpc": {...}, "options": {...}}
     deadline_s: Finite = 30.0
+    nonce: Annotated[bytes, Meta(max_length=64)] = b""  # the run's: every message of the run carries it
 
     def check(self, limits: Limits) -> None:
         Limits((self.height, self.width)).check_cells("starts", self.starts)
@@ -545,21 +566,19 @@ MESSAGES: dict[str, type[Message]] = {m.KIND: m for m in (RunConfig, SenseReques
 
 # ------------------------------------------------------------------------------ envelope
 
-SECRET_ENV = "BINSWARM_SECRET"
 MAC_BYTES = 16
-#: how Encoder ends a signed envelope: the key "mac" (fixstr) and a bin 8 of MAC_BYTES
+#: how Encoder ends an envelope signed with a (legacy) run secret: the key "mac" and a bin 8 of MAC_BYTES
 _MAC_ENTRY = b"\xa3mac\xc4" + bytes([MAC_BYTES])
+SIG_BYTES = 64
+#: how Encoder ends an envelope signed with the sender's key: the key "sig" and a bin 8 of SIG_BYTES
+_SIG_ENTRY = b"\xa3sig\xc4" + bytes([SIG_BYTES])
+NONCE_BYTES = 8
 
 
-def secret_from_env() -> bytes | None:
-    """The run secret from the environment (hex), or None for an unauthenticated run."""
-    text = os.environ.get(SECRET_ENV, "").strip()
-    if not text:
-        return None
-    try:
-        return bytes.fromhex(text)
-    except ValueError:
-        raise ProtocolError(f"{SECRET_ENV} must be hex") from None
+class Signer(Protocol):
+    """What signs a sender's envelopes: an Ed25519 private key (cryptography's), or a stand-in."""
+
+    def sign(self, data: bytes) -> bytes: ...
 
 
 def _mac(secret: bytes, packed: bytes) -> bytes:
@@ -579,27 +598,73 @@ _ENCODER = msgspec.msgpack.Encoder(enc_hook=_as_builtin)
 
 
 class Encoder:
-    """One per sender: stamps the envelope, counts the sequence, signs when the run has a secret.
+    """One per sender: stamps the envelope, counts the sequence, signs.
 
-    msgspec writes what msgpack's packb writes for these types (smallest integer forms, float64,
-    bin for bytes, maps in insertion or field order), so a reader that re-encodes a decoded
-    envelope to check its MAC (:func:`check_mac`) gets the signed bytes back."""
+    ``signer`` (the sender's certificate key) appends ``sig``; ``nonce`` and ``incarnation``
+    (secured runs, see the module's docstring) add ``n`` and ``i``; ``secret`` appends the legacy
+    ``mac`` (kept to check that recordings made with it still read back byte for byte). msgspec
+    writes what msgpack's packb writes for these types (smallest integer forms, float64, bin for
+    bytes, maps in insertion or field order), so a reader that re-encodes a decoded envelope gets
+    the signed bytes back."""
 
-    def __init__(self, run: str, sender: str, secret: bytes | None = None) -> None:
-        self.run, self.sender, self.seq, self.secret = run, sender, 0, secret
+    def __init__(self, run: str, sender: str, secret: bytes | None = None, signer: Signer | None = None,
+                 nonce: bytes = b"", incarnation: int | None = None) -> None:
+        self.run, self.sender, self.seq, self.secret, self.signer = run, sender, 0, secret, signer
+        self.nonce, self.incarnation = nonce, incarnation
         self._lock = threading.Lock()  # replies are encoded on zenoh's threads
 
     def encode(self, msg: Message) -> bytes:
         with self._lock:
             seq = self.seq
             self.seq += 1
-        env = {"v": SCHEMA_VERSION, "kind": msg.KIND, "run": self.run, "sender": self.sender,
-               "seq": seq, "t": time.time_ns(), "body": msg}
+        env: dict[str, Any] = {"v": SCHEMA_VERSION, "kind": msg.KIND, "run": self.run, "sender": self.sender,
+                               "seq": seq, "t": time.time_ns(), "body": msg}
+        if self.nonce:
+            env["n"] = self.nonce
+        if self.incarnation is not None:
+            env["i"] = self.incarnation
         packed = _ENCODER.encode(env)
-        if self.secret is None:
+        if self.secret is not None:
+            env["mac"] = _mac(self.secret, packed)
+            return _ENCODER.encode(env)
+        if self.signer is None:
             return packed
-        env["mac"] = _mac(self.secret, packed)
-        return _ENCODER.encode(env)
+        return _with_entry(packed, _SIG_ENTRY, self.signer.sign(packed))
+
+
+def _with_entry(packed: bytes, entry: bytes, value: bytes) -> bytes:
+    """``packed`` (a fixmap) with one more entry at its end: what encoding it with that entry gives."""
+    head = packed[0]
+    if not 0x80 <= head < 0x8F:
+        raise ProtocolError("envelope too large to sign")
+    return bytes([head + 1]) + packed[1:] + entry + value
+
+
+def _signed_part(payload: bytes, entry: bytes, size: int) -> tuple[bytes, bytes] | None:
+    """(the envelope as it was before ``entry`` was appended, the appended value), or None when
+    ``payload`` does not end that way."""
+    tail = len(entry) + size
+    head = payload[0] if payload else 0
+    if 0x81 <= head <= 0x8F and len(payload) > tail and payload[-tail:-size] == entry:
+        return bytes([head - 1]) + payload[1:-tail], payload[-size:]
+    return None
+
+
+def signature_of(payload: bytes) -> tuple[bytes, bytes] | None:
+    """(signed bytes, Ed25519 signature) of an envelope signed by its sender, else None."""
+    return _signed_part(payload, _SIG_ENTRY, SIG_BYTES)
+
+
+def verify_signature(payload: bytes, key: Any) -> bool:
+    """Whether ``payload`` carries a valid signature by ``key`` (an Ed25519 public key)."""
+    signed = signature_of(payload)
+    if signed is None:
+        return False
+    try:
+        key.verify(signed[1], signed[0])
+    except Exception:  # cryptography's InvalidSignature
+        return False
+    return True
 
 
 class Envelope(msgspec.Struct, frozen=True):
@@ -611,6 +676,7 @@ class Envelope(msgspec.Struct, frozen=True):
     seq: int
     t: int
     msg: Any
+    incarnation: int = 0
 
 
 class _Header(msgspec.Struct):
@@ -624,6 +690,8 @@ class _Header(msgspec.Struct):
     seq: NonNeg
     t: NonNeg
     body: msgspec.Raw
+    n: Annotated[bytes, Meta(max_length=64)] = b""
+    i: NonNeg = 0
 
 
 _HEADER = msgspec.msgpack.Decoder(_Header)
@@ -655,16 +723,12 @@ def check_mac(env: dict, secret: bytes) -> None:
 
 
 def _check_signed(payload: bytes, secret: bytes) -> None:
-    """Refuse the payload unless its MAC verifies. An envelope as Encoder writes it (a fixmap
-    ending in the mac entry) is checked on its own bytes, the map one entry shorter and without
-    that entry, which is what re-encoding it would give; anything else goes through :func:`check_mac`."""
-    tail = len(_MAC_ENTRY) + MAC_BYTES
-    head = payload[0] if payload else 0
-    if 0x81 <= head <= 0x8F and payload[-tail:-MAC_BYTES] == _MAC_ENTRY:
-        mac = hmac.new(secret, bytes([head - 1]), hashlib.sha256)
-        mac.update(memoryview(payload)[1:-tail])
-        if hmac.compare_digest(mac.digest()[:MAC_BYTES], payload[-MAC_BYTES:]):
-            return
+    """(Legacy recordings) refuse the payload unless its MAC verifies. An envelope as Encoder
+    writes it (a fixmap ending in the mac entry) is checked on its own bytes; anything else goes
+    through :func:`check_mac`."""
+    signed = _signed_part(payload, _MAC_ENTRY, MAC_BYTES)
+    if signed is not None and hmac.compare_digest(_mac(secret, signed[0]), signed[1]):
+        return
     check_mac(unpack_envelope(payload), secret)
 
 
@@ -682,10 +746,12 @@ def _check_sender(run: str, key: str, sender: str) -> str:
 
 
 def decode(payload: bytes, run: str, key: str | None = None, limits: Limits = Limits(),
-           expect: type | tuple[type, ...] | None = None, secret: bytes | None = None) -> Envelope:
+           expect: type | tuple[type, ...] | None = None, secret: bytes | None = None,
+           nonce: bytes | None = None) -> Envelope:
     """Validate and parse one payload; raises ProtocolError for anything not ours or not sound.
 
-    With ``secret`` the envelope's MAC must verify; without, a MAC is ignored.
+    With ``nonce`` the envelope must carry it (a message of this run, not of another one with
+    the same id). With ``secret`` (legacy recordings) its MAC must verify.
     """
     if len(payload) > MAX_PAYLOAD:
         raise ProtocolError(f"payload of {len(payload)} bytes is over the {MAX_PAYLOAD} limit")
@@ -699,6 +765,8 @@ def decode(payload: bytes, run: str, key: str | None = None, limits: Limits = Li
         raise ProtocolError(f"schema version {env.v!r}, expected {SCHEMA_VERSION}")
     if env.run != run:
         raise ProtocolError(f"foreign run id {env.run[:40]!r}")
+    if nonce is not None and env.n != nonce:
+        raise ProtocolError("a message of another run with this run id (its nonce differs)")
     cls = MESSAGES.get(env.kind)
     if cls is None:
         raise ProtocolError(f"unknown message kind {env.kind!r}")
@@ -712,4 +780,22 @@ def decode(payload: bytes, run: str, key: str | None = None, limits: Limits = Li
     msg.check(limits)
     if owner == env.sender != "world" and hasattr(msg, "robot") and role_of_robot(msg.robot) != env.sender:
         raise ProtocolError(f"{env.sender!r} sent a message about robot {msg.robot}")
-    return Envelope(env.kind, env.run, env.sender, env.seq, env.t, msg)
+    return Envelope(env.kind, env.run, env.sender, env.seq, env.t, msg, env.i)
+
+
+class Freshness:
+    """Per (sender, key), the newest (incarnation, seq) received: an envelope that is not newer is
+    refused, so a message cannot be played back into the run it came from. A restarted sender
+    starts a newer incarnation, so its sequence may begin again at 0."""
+
+    def __init__(self) -> None:
+        self._last: dict[tuple[str, str], tuple[int, int]] = {}
+        self._lock = threading.Lock()  # callbacks of different subscribers run on their own threads
+
+    def check(self, key: str, env: Envelope) -> None:
+        mark = (env.incarnation, env.seq)
+        with self._lock:
+            last = self._last.get((env.sender, key))
+            if last is not None and mark <= last:
+                raise ProtocolError(f"{env.sender} #{env.seq} on this key is not newer than #{last[1]} (a replay)")
+            self._last[(env.sender, key)] = mark

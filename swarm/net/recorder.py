@@ -26,7 +26,8 @@ from swarm.net import protocol as P
 from swarm.net.recording_format import (KIND_LIVELINESS, KIND_SAMPLE, MAP_ATTACHMENT, MAP_MEDIA_TYPE,
                                         MESSAGE_ENCODING, RUN_METADATA, SCHEMALESS, channel_metadata,
                                         liveliness_data)
-from swarm.net.transport import open_session
+from swarm.net.credentials import Credentials
+from swarm.net.transport import ConnectError, open_session
 from world.maps import format_map, load_map
 
 log = logging.getLogger(__name__)
@@ -111,9 +112,9 @@ def publish_time(sample: zenoh.Sample, data: bytes) -> int:
 
 
 class RecorderProcess:
-    def __init__(self, session: zenoh.Session, run: str, sink: McapSink, secret: bytes | None = None) -> None:
+    def __init__(self, session: zenoh.Session, run: str, sink: McapSink, nonce: bytes | None = None) -> None:
         self.session, self.run, self.sink = session, run, sink
-        self.secret = secret
+        self.nonce = nonce
         self.inbox: "queue.Queue[Sample]" = queue.Queue()
         self.stop = threading.Event()
         self.done_at: float | None = None
@@ -133,7 +134,7 @@ class RecorderProcess:
         """Whether a sample on the done key is the run's own result, which ends the recording
         (a rogue's garbage or spoof there must not: the recording would stop mid-run)."""
         try:
-            P.decode(s.data, self.run, s.key, expect=P.DoneMsg, secret=self.secret)
+            P.decode(s.data, self.run, s.key, expect=P.DoneMsg, nonce=self.nonce)
         except P.ProtocolError:
             return False
         return True
@@ -168,14 +169,22 @@ class RecorderProcess:
         return 0
 
 
-def main(connect: list[str], run: str, out: str, meta_json: str, map_spec: str | None) -> int:
+def main(connect: list[str], run: str, out: str, meta_json: str, map_spec: str | None,
+         creds: Credentials | None = None) -> int:
     meta = json.loads(meta_json) if meta_json else {}
     meta.setdefault("run", run)
     meta.setdefault("version", __version__)
+    if creds is not None:  # public material only: what `swarm analyse` checks the signatures with
+        meta["certificates"] = json.dumps(creds.certificates())
     map_text = format_map(load_map(map_spec)) if map_spec else None
-    session = open_session("client", connect=connect)
+    try:
+        session = open_session("client", connect=connect, creds=creds)
+    except ConnectError as e:
+        log.error("%s", e)
+        return 1
     sink = McapSink(Path(out), meta, map_text)
-    rec = RecorderProcess(session, run, sink, P.secret_from_env())
+    nonce = bytes.fromhex(meta["nonce"]) if meta.get("nonce") else None
+    rec = RecorderProcess(session, run, sink, nonce)
     signal.signal(signal.SIGTERM, lambda *_: rec.stop.set())
     signal.signal(signal.SIGINT, lambda *_: rec.stop.set())
     try:

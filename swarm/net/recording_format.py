@@ -8,9 +8,11 @@
 * log_time = receive time (ns), publish_time = the Zenoh timestamp (ns) or the envelope's ``t``,
   sequence = a per-channel counter;
 * metadata record ``binswarm.run`` (string values: run, version, command, seed, algorithm, map,
-  robots, steps, targets, params (JSON), starts (JSON), secret (hex: the run's signing key, so
-  readers can tell the run's own messages from spoofs)) and the map as attachment ``map.map``
-  (MovingAI text);
+  robots, steps, targets, params (JSON), starts (JSON), nonce (hex: every envelope of the run
+  carries it), certificates (JSON, role -> PEM, the CA's as "ca": public keys that check each
+  envelope's signature, so readers can tell the run's own messages from spoofs); recordings
+  made before secured runs carry ``secret`` instead, the run-wide HMAC key) and the map as
+  attachment ``map.map`` (MovingAI text);
 * a recorder restarted during the run writes continuation segments ``run.1.mcap``,
   ``run.2.mcap`` ... beside ``run.mcap``; together they are one recording.
 

@@ -31,7 +31,8 @@ from swarm.core.geometry import heading_of
 from swarm.planners import DecisionContext, make_planner, take_turn
 from swarm.planners.config import config_from_dict
 from swarm.core.rng import Purpose, rng_for
-from swarm.net.transport import Bus, Inbound, open_session
+from swarm.net.credentials import Credentials
+from swarm.net.transport import Bus, ConnectError, Inbound, join
 
 log = logging.getLogger(__name__)
 
@@ -516,7 +517,7 @@ class RobotProcess:
         msg = token_to_msg(token, succ)
 
         def send() -> None:
-            self.bus.publish(P.key_token(self.bus.run, succ), msg)
+            self.bus.publish(P.key_token(self.bus.run, self.robot, succ), msg)
             self.chain.handed_on(msg)
         self.hand_on(token.step, [succ], send)
 
@@ -534,6 +535,8 @@ class RobotProcess:
     def run(self) -> int:
         run = self.bus.run
         cfg = self.fetch_config()
+        if cfg.nonce:
+            self.bus.set_nonce(bytes(cfg.nonce))
         if not 0 <= self.robot < cfg.robots:
             raise RobotError(f"robot id {self.robot} is not in this run (robots 0..{cfg.robots - 1})")
         self.config = cfg
@@ -547,7 +550,7 @@ class RobotProcess:
         self.bus.subscribe(P.key_step(run), P.StepMsg)
         self.bus.subscribe(P.key_sensed(run), P.SensedMsg)
         self.bus.subscribe(P.key_done(run), P.DoneMsg)
-        self.bus.subscribe(P.key_token(run, self.robot), P.TokenMsg, on=self.on_token)
+        self.bus.subscribe(P.key_token(run, "*", self.robot), P.TokenMsg, on=self.on_token)
         separation = planner.separation()  # None: the single chain
         reach = planner.token_reach() if separation is not None else None
         vbin_radius = None if reach is None else reach.patch
@@ -648,10 +651,14 @@ class RobotProcess:
         return None
 
 
-def main(connect: list[str], run: str, robot: int, timeout: float = 30.0, faults: Faults = Faults()) -> int:
+def main(connect: list[str], run: str, robot: int, timeout: float = 30.0, faults: Faults = Faults(),
+         creds: Credentials | None = None) -> int:
     if not P.RUN_ID.match(run):
         raise RobotError(f"--run {run!r}: letters, digits, '-' and '_' only")
-    bus = Bus(open_session("client", connect=connect), run, P.role_of_robot(robot), secret=P.secret_from_env())
+    try:
+        bus = join(connect, run, P.role_of_robot(robot), creds, timeout_s=min(timeout, 10.0))
+    except ConnectError as e:
+        raise RobotError(str(e)) from None
     try:
         return RobotProcess(bus, robot, timeout, faults).run()
     finally:

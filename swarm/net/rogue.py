@@ -3,11 +3,12 @@
 On every step event it sends, on each target key, three bad messages (rotating through the
 kinds): bytes that are not msgpack, msgpack that is not an envelope, wrong schema versions,
 foreign run ids, wrong kinds, wrong types, out-of-range cells, and well-formed messages that
-claim to be a robot but carry no valid signature; now and then an oversized payload; and
-garbage queries to the world's queryables. With ``all`` the targets include, for each robot, the
-local-chain part key to its neighbour id (``robot/K/part/K+1``), which robots under
-``--chains local`` subscribe to. Every receiver must drop all of it: the run's paths must not
-change.
+claim to be a robot or the world but lack the run's nonce; now and then an oversized payload;
+and garbage queries to the world's queryables. With ``all`` the targets include, for each robot,
+the local-chain part key to its neighbour id (``robot/K/part/K+1``), which robots under
+``--chains local`` subscribe to. The run's paths must not change: in a secured run the router
+drops all of it (the rogue's certificate grants no key); in an --insecure one every receiver
+must.
 """
 
 from __future__ import annotations
@@ -20,7 +21,8 @@ import numpy as np
 import zenoh
 
 from swarm.net import protocol as P
-from swarm.net.transport import open_session
+from swarm.net.credentials import Credentials
+from swarm.net.transport import ConnectError, open_session
 
 log = logging.getLogger(__name__)
 
@@ -35,16 +37,17 @@ def target_keys(run: str, key: str, robots: int) -> list[str]:
         return [f"{P.root(run)}/{key.strip('/')}"]
     keys = [P.key_step(run), P.key_sensed(run), P.key_done(run)]
     for i in range(robots):
-        keys += [P.key_token(run, i), P.key_move(run, i), P.key_held_served(run, i)]
+        keys += [P.key_token(run, (i + 1) % robots, i), P.key_move(run, i), P.key_held_served(run, i)]
         if robots > 1:
             keys.append(P.key_part(run, i, (i + 1) % robots))
     return keys
 
 
 def kind_of_key(key: str) -> str:
-    """The message kind that belongs on ``key``: its last segment (``robot/K/part/J``: part)."""
+    """The message kind that belongs on ``key``: its last segment (``robot/K/part/J``: part,
+    ``robot/K/token/J``: token)."""
     parts = key.split("/")
-    return "part" if len(parts) >= 2 and parts[-2] == "part" else parts[-1]
+    return parts[-2] if len(parts) >= 2 and parts[-2] in ("part", "token") else parts[-1]
 
 
 def envelope(run: str, sender: str, kind: str, body, seq: int, v: int = P.SCHEMA_VERSION) -> bytes:
@@ -80,10 +83,11 @@ def spoof_for(key: str, run: str, step: int, robots: int, rng: np.random.Generat
         if kind == "served":
             return envelope(run, f"robot{rid}", "held", {"robot": rid, "step": step, "stage": 1, "age_ms": 0.0,
                                                          "token": None}, seq)
-        if kind == "token":
-            return envelope(run, f"robot{(rid + 1) % max(robots, 1)}", "token",
-                            {"step": step, "to": rid, "order": [rid], "decided": [], "planned": [[0, 0]],
-                             "vbin_q": None, "vbin_searched": None, "extra": {}}, seq)
+    if len(parts) >= 4 and parts[-4] == "robot" and parts[-2] == "token" and parts[-3].isdigit() \
+            and parts[-1].isdigit():
+        return envelope(run, f"robot{int(parts[-3])}", "token",
+                        {"step": step, "to": int(parts[-1]), "order": [int(parts[-1])], "decided": [],
+                         "planned": [[0, 0]], "vbin_q": None, "vbin_searched": None, "extra": {}}, seq)
     return envelope(run, "robot0", "move", {"robot": 0, "step": step, "cell": [0, 0], "path": []}, seq)
 
 
@@ -156,10 +160,19 @@ class Rogue:
             pass
 
 
-def main(connect: list[str], run: str, key: str, from_step: int = 0, seconds: float | None = None) -> int:
-    session = open_session("client", connect=connect)
+def main(connect: list[str], run: str, key: str, from_step: int = 0, seconds: float | None = None,
+         creds: Credentials | None = None, robots: int | None = None) -> int:
+    """Flood until killed (or ``seconds``). With ``creds`` it holds a certificate of the run that
+    admits it to the bus but grants it no key: the router drops all it puts."""
+    try:
+        session = open_session("client", connect=connect, creds=creds)
+    except ConnectError as e:
+        log.error("%s", e)
+        return 1
     rogue = Rogue(session, run, key, from_step)
     try:
+        if robots is not None:
+            rogue.robots = robots
         while rogue.robots == 1 and not rogue.learn_robots():  # the world may not be up yet
             time.sleep(0.1)
         sub = session.declare_subscriber(P.key_step(run), rogue.on_step)

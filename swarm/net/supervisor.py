@@ -48,7 +48,10 @@ from swarm.planners.config import PlannerConfig
 from swarm.core.result import RunResult
 from world.scenario import Scenario
 from swarm.net.children import KILL_WAIT_S, RELAY_FLUSH_S, Child, StderrRelay, wait_exit
-from swarm.net.transport import LEASE_ENV, Bus, free_port, lease_for, open_session, parse_endpoint
+from swarm.net.acl import access_control
+from swarm.net.credentials import Authority, Credentials, private_dir
+from swarm.net.transport import (LEASE_ENV, Bus, ConnectError, free_port, lease_for, loopback, open_session,
+                                 parse_endpoint)
 
 log = logging.getLogger(__name__)
 
@@ -100,8 +103,12 @@ class Supervisor:
     progress: bool = False
     record: str | None = None  # MCAP path; None: no recorder
     faults: list[Fault] = field(default_factory=list)
-    #: signs every message of the run; reaches the processes through their environment only
-    secret: bytes = field(default_factory=lambda: P.secret_from_env() or secrets.token_bytes(16))
+    #: mutual TLS, the router's access control and signed messages (see swarm.net.credentials)
+    secure: bool = True
+    ca_dir: str | None = None  # the user's CA (`swarm credentials init`); None: a fresh one for this run
+    keep_credentials: str | None = None  # write the run's credentials there and keep them
+    #: stamped on every message of the run: another run's messages are refused even under the same id
+    nonce: bytes = field(default_factory=lambda: secrets.token_bytes(P.NONCE_BYTES))
     children: list[Child] = field(default_factory=list)
     alive: set[str] = field(default_factory=set)
     step: int = 0
@@ -121,6 +128,7 @@ class Supervisor:
     _conts: list[tuple[float, Child]] = field(default_factory=list)  # (when, child) to SIGCONT
     _connect: list[str] = field(default_factory=list)
     _workdir: Path | None = None
+    _creds: Path | None = None  # the run's credentials directory (0700)
     _segments: int = 0
     _sampled_at: float = 0.0
     _cpu_first: tuple[int, float, dict[str, float]] | None = None  # (step, when, CPU per group) at the first step event
@@ -148,7 +156,7 @@ class Supervisor:
     @property
     def metadata(self) -> dict[str, str]:
         """The run's description: the world starts from it, every recording keeps it."""
-        return run_metadata(self.run_id, self.scenario, self.algorithm, self.config)
+        return {**run_metadata(self.run_id, self.scenario, self.algorithm, self.config), "nonce": self.nonce.hex()}
 
     @property
     def planner(self) -> type:
@@ -158,19 +166,43 @@ class Supervisor:
         return planner_class(self.algorithm)
 
     # -- processes -------------------------------------------------------------------------
+    @property
+    def scheme(self) -> str:
+        return "tls" if self.secure else "tcp"
+
     def endpoint(self) -> tuple[str, str]:
         """(listen endpoint, the endpoint local children connect to)."""
         if self.listen:
             host, port = parse_endpoint(self.listen)
             local = "127.0.0.1" if host in ("0.0.0.0", "::") else host
-            return self.listen, f"tcp/{local}:{port}"
-        port = free_port()
-        ep = f"tcp/127.0.0.1:{port}"
+            return self.listen, f"{self.scheme}/{local}:{port}"
+        ep = loopback(free_port(), self.scheme)
         return ep, ep
+
+    def make_credentials(self, listen_host: str) -> Path:
+        """The run's credentials in a private directory: the CA's certificate (never its key) and a
+        certificate and key per process it starts, the router's valid for ``listen_host`` and
+        loopback. With the user's CA (``ca_dir``), the certificates it issued to robots elsewhere
+        are copied too (public), so that the recording carries every sender's."""
+        ca = Authority.load(self.ca_dir) if self.ca_dir else Authority.new(f"binswarm run {self.run_id}")
+        assert self._workdir is not None
+        d = private_dir(self.keep_credentials or self._workdir / "credentials")
+        Authority(ca.cert, None).save(d)
+        roles = ["world", "recorder", *(["rogue"] if any(f.action == "garbage" for f in self.faults) else [])]
+        if not self.external_robots:
+            roles += [P.role_of_robot(k) for k in range(self.scenario.robots)]
+        ca.issue("supervisor", tuple(dict.fromkeys([listen_host, "127.0.0.1"]))).write(d)
+        for role in roles:
+            ca.issue(role).write(d)
+        if self.ca_dir:
+            for pem in Path(self.ca_dir).glob("robot*.pem"):
+                if not (d / pem.name).exists():
+                    shutil.copyfile(pem, d / pem.name)
+        return d
 
     def spawn(self, role: str, argv: list[str]) -> Child:
         cmd = [sys.executable, "-m", "swarm.cli", *argv]
-        env = {**os.environ, P.SECRET_ENV: self.secret.hex(), LEASE_ENV: str(lease_for(self.scenario.robots))}
+        env = {**os.environ, LEASE_ENV: str(lease_for(self.scenario.robots))}
         err = self._relay.pipe() if self._relay is not None else None
         try:
             child = Child(role, subprocess.Popen(cmd, stdin=subprocess.DEVNULL, stderr=err, start_new_session=True,
@@ -211,7 +243,7 @@ class Supervisor:
 
     def spawn_recorder(self) -> None:
         assert self.record is not None
-        meta = {**self.metadata, "secret": self.secret.hex(), "segment": str(self._segments)}
+        meta = {**self.metadata, "segment": str(self._segments)}
         self.spawn("recorder", ["record", *self._connect, "--out", str(segment_path(self.record, self._segments)),
                                 "--map", self.scenario.grid.source, "--meta", json.dumps(meta)])
         self._segments += 1
@@ -353,26 +385,40 @@ class Supervisor:
         handlers = _redirect_log_handlers(self._relay.stream())
         try:
             listen, local = self.endpoint()
-            router = open_session("router", listen=[listen], lease=lease_for(self.scenario.robots))
+            creds = acl = None
+            if self.secure:
+                self._creds = self.make_credentials(parse_endpoint(listen)[0])
+                creds = Credentials.of(self._creds, "supervisor", check=False)
+                acl = access_control(self.run_id, self.scenario.robots)
+            try:
+                router = open_session("router", listen=[listen], lease=lease_for(self.scenario.robots), creds=creds,
+                                      acl=acl)
+            except ConnectError as e:
+                raise LaunchError(str(e)) from None
             bus = Bus(router, self.run_id, "supervisor", P.Limits(self.scenario.grid.obstacles.shape,
                                                                    self.scenario.robots, self.scenario.steps),
-                      secret=self.secret)
+                      nonce=self.nonce)
             bus.watch_liveliness(P.key_alive_all(self.run_id))
             bus.subscribe(P.key_step(self.run_id), P.StepMsg)
             bus.subscribe(P.key_done(self.run_id), P.DoneMsg)
-            self._connect = ["--connect", local, "--run", self.run_id]
+            self._connect = ["--connect", local, "--run", self.run_id,
+                             *(["--credentials", str(self._creds)] if self._creds is not None else [])]
             if self.record:
                 self.spawn_recorder()
                 self.wait_for(bus, "recorder")
             for f in self.faults:
                 if f.action == "garbage":  # started early so that it is ready at its step
-                    self.spawn("rogue", ["rogue", *self._connect, "--key", f.target, "--from-step", str(f.step)])
+                    self.spawn("rogue", ["rogue", *self._connect, "--key", f.target, "--from-step", str(f.step),
+                                         "--robots", str(self.scenario.robots)])
             self.planner.prepare()
             self.spawn_world(resume=False)
             if self.external_robots:
-                log.warning("waiting for %d robots: %s=%s %s=%d swarm robot --connect %s --run %s --id K (K = 0..%d)",
-                            self.scenario.robots, P.SECRET_ENV, self.secret.hex(), LEASE_ENV,
-                            lease_for(self.scenario.robots), listen, self.run_id, self.scenario.robots - 1)
+                creds_arg = "--credentials DIR " if self.secure else ""
+                log.warning("waiting for %d robots: %s=%d swarm robot %s--connect %s --run %s --id K (K = 0..%d%s)",
+                            self.scenario.robots, LEASE_ENV, lease_for(self.scenario.robots), creds_arg, listen,
+                            self.run_id, self.scenario.robots - 1,
+                            "; DIR holds ca.pem, robotK.pem and robotK.key from `swarm credentials issue`"
+                            if self.secure else "")
             else:
                 for k in range(self.scenario.robots):
                     self.spawn(P.role_of_robot(k), self.robot_argv(k))

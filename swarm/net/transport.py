@@ -22,7 +22,8 @@ from typing import Any
 import zenoh
 
 from swarm.net import protocol
-from swarm.net.protocol import Encoder, Envelope, Limits, ProtocolError
+from swarm.net.credentials import Credentials
+from swarm.net.protocol import Encoder, Envelope, Freshness, Limits, ProtocolError, Signer
 
 log = logging.getLogger(__name__)
 
@@ -50,14 +51,23 @@ def lease_ms() -> int:
     return int(text)
 
 
+SCHEMES = ("tcp", "tls")
+
+
 def parse_endpoint(endpoint: str) -> tuple[str, int]:
-    """'tcp/IP:PORT' -> (IP, PORT); the only kind of endpoint a run listens on or connects to."""
-    if not endpoint.startswith("tcp/") or ":" not in endpoint[4:]:
-        raise ValueError(f"endpoint {endpoint!r}: expected tcp/IP:PORT")
-    host, _, port = endpoint[4:].rpartition(":")
+    """'tcp/IP:PORT' or 'tls/IP:PORT' -> (IP, PORT): the endpoints a run listens on or connects to
+    (tls: a secured run's, tcp: an --insecure one's)."""
+    scheme, _, rest = endpoint.partition("/")
+    if scheme not in SCHEMES or ":" not in rest:
+        raise ValueError(f"endpoint {endpoint!r}: expected tls/IP:PORT (or tcp/IP:PORT for an insecure run)")
+    host, _, port = rest.rpartition(":")
     if not port.isdigit() or not 0 <= int(port) <= 65535 or not host:
-        raise ValueError(f"endpoint {endpoint!r}: expected tcp/IP:PORT")
+        raise ValueError(f"endpoint {endpoint!r}: expected tls/IP:PORT (or tcp/IP:PORT for an insecure run)")
     return host.strip("[]"), int(port)
+
+
+def scheme_of(endpoint: str) -> str:
+    return endpoint.partition("/")[0]
 
 
 def free_port(host: str = "127.0.0.1") -> int:
@@ -67,17 +77,19 @@ def free_port(host: str = "127.0.0.1") -> int:
         return int(s.getsockname()[1])
 
 
-def loopback(port: int) -> str:
-    return f"tcp/127.0.0.1:{port}"
+def loopback(port: int, scheme: str = "tcp") -> str:
+    return f"{scheme}/127.0.0.1:{port}"
 
 
 def session_config(mode: str, listen: list[str] | None = None, connect: list[str] | None = None,
-                   connect_timeout_ms: int = 10_000, lease: int | None = None) -> zenoh.Config:
+                   connect_timeout_ms: int = 10_000, lease: int | None = None, creds: Credentials | None = None,
+                   acl: dict | None = None) -> zenoh.Config:
     """A Zenoh config with only the given endpoints: no scouting, no shared memory, a lease of
-    ``lease`` ms (None: :func:`lease_ms`) with four keep-alives in it."""
+    ``lease`` ms (None: :func:`lease_ms`) with four keep-alives in it; mutual TLS with ``creds``
+    (its tls/ endpoints), and the router's ``acl`` (:func:`swarm.net.acl.access_control`)."""
     if mode not in ("router", "client", "peer"):
         raise ValueError(f"zenoh mode {mode!r}")
-    conf = {
+    conf: dict[str, Any] = {
         "mode": mode,
         "listen": {"endpoints": list(listen or [])},
         "connect": {"endpoints": list(connect or []), "timeout_ms": connect_timeout_ms},
@@ -85,12 +97,77 @@ def session_config(mode: str, listen: list[str] | None = None, connect: list[str
         "transport": {"link": {"tx": {"lease": lease_ms() if lease is None else lease, "keep_alive": 4}},
                       "shared_memory": {"enabled": False}},
     }
+    if creds is not None:
+        conf["transport"]["link"]["tls"] = creds.tls(listening=bool(listen), connecting=bool(connect))
+    if acl is not None:
+        conf["access_control"] = acl
     return zenoh.Config.from_json5(json.dumps(conf))
 
 
+class ConnectError(RuntimeError):
+    """A session that could not be opened; str() is one line saying why, as far as it can be told."""
+
+
 def open_session(mode: str, listen: list[str] | None = None, connect: list[str] | None = None,
-                 lease: int | None = None) -> zenoh.Session:
-    return zenoh.open(session_config(mode, listen, connect, lease=lease))
+                 lease: int | None = None, creds: Credentials | None = None, acl: dict | None = None,
+                 connect_timeout_ms: int = 10_000) -> zenoh.Session:
+    """A session (:func:`session_config`), or ConnectError: a router that is not there, or that
+    refuses this process's certificate (then :func:`diagnose` says which side is at fault)."""
+    try:
+        return zenoh.open(session_config(mode, listen, connect, connect_timeout_ms, lease, creds, acl))
+    except zenoh.ZError as e:
+        where = ", ".join(connect or listen or [])
+        if connect and creds is not None and all(scheme_of(c) == "tls" for c in connect):
+            raise ConnectError(f"cannot join {where}: {diagnose(connect[0], creds)}") from None
+        reason = str(e).split(" at /", 1)[0].strip()
+        raise ConnectError(f"cannot {'join' if connect else 'listen on'} {where}: {reason}") from None
+
+
+def diagnose(endpoint: str, creds: Credentials, timeout: float = 3.0) -> str:
+    """Why a TLS connection to ``endpoint`` fails, told by a handshake of Python's own (only after
+    Zenoh's failed): no router there, a router whose certificate is not from our CA or not for
+    that address, or a router that refuses our certificate."""
+    import ssl  # only on this path: a robot that connects never loads it
+
+    from swarm.net.credentials import CredentialError
+
+    try:
+        creds.check()
+    except CredentialError as e:
+        return str(e)
+    host, port = parse_endpoint(endpoint)
+    ctx = ssl.SSLContext(ssl.PROTOCOL_TLS_CLIENT)
+    ctx.minimum_version = ssl.TLSVersion.TLSv1_3
+    try:
+        ctx.load_verify_locations(cafile=str(creds.ca))
+        ctx.load_cert_chain(str(creds.cert), str(creds.key))
+    except (OSError, ssl.SSLError) as e:
+        return f"its credentials in {creds.directory} cannot be used ({e})"
+    try:
+        with socket.create_connection((host, port), timeout=timeout) as raw:
+            with ctx.wrap_socket(raw, server_hostname=host) as tls:
+                tls.settimeout(timeout)
+                tls.recv(1)  # a refused client certificate shows after the handshake (TLS 1.3)
+    except ssl.SSLCertVerificationError as e:
+        return (f"the router's certificate is not from the CA in {creds.ca} ({e.verify_message}): it serves "
+                "another run or another CA")
+    except ssl.SSLError as e:
+        return (f"the router refused the certificate of {creds.role} ({e.reason or e}): it is not from "
+                f"the run's CA ({creds.ca} is another CA), or the run does not admit {creds.role}")
+    except (socket.timeout, TimeoutError):
+        return "the router accepted the connection but the session did not open in time"
+    except OSError as e:
+        return f"no router answers there ({e.strerror or e})"
+    return "the TLS handshake succeeds, but Zenoh could not open a session"
+
+
+def join(connect: list[str], run: str, role: str, creds: Credentials | None = None,
+         nonce: bytes | None = None, limits: Limits = Limits(), timeout_s: float = 10.0) -> "Bus":
+    """A client's bus on ``run`` as ``role``: mutual TLS and signed messages with ``creds``
+    (a secured run), plain TCP without (an --insecure one). ConnectError if it cannot join
+    within ``timeout_s``."""
+    session = open_session("client", connect=connect, creds=creds, connect_timeout_ms=int(1000 * timeout_s))
+    return Bus(session, run, role, limits, signer=creds.signing_key() if creds is not None else None, nonce=nonce)
 
 
 @dataclass
@@ -144,14 +221,19 @@ class Bus:
     """
 
     def __init__(self, session: zenoh.Session, run: str, sender: str, limits: Limits = Limits(),
-                 secret: bytes | None = None) -> None:
+                 signer: Signer | None = None, nonce: bytes | None = None) -> None:
         self.session, self.run, self.sender = session, run, sender
         self.limits = limits
-        self.secret = secret
-        self.encoder = Encoder(run, sender, secret)
+        self.signer = signer
+        incarnation = time.time_ns()
+        self.encoder = Encoder(run, sender, signer=signer, incarnation=incarnation)
         # Queries and replies are not published samples (a recorder never sees them): they count
         # on their own, so the published sequence has no holes and gaps mean lost messages.
-        self.rpc_encoder = Encoder(run, sender, secret)
+        self.rpc_encoder = Encoder(run, sender, signer=signer, incarnation=incarnation)
+        self.nonce: bytes | None = None
+        self.fresh = Freshness()
+        if nonce is not None:
+            self.set_nonce(nonce)
         self.inbox: "queue.Queue[Inbound]" = queue.Queue()
         self.drops = DropLog(sender)
         self._handles: list[Any] = []
@@ -161,6 +243,11 @@ class Bus:
         self.rx_bytes = 0
         self.rx_msgs = 0
         self._rx_lock = threading.Lock()
+
+    def set_nonce(self, nonce: bytes) -> None:
+        """The run's nonce (from the launch, or from the world's config): stamped on every message
+        from now on, and required of every one received."""
+        self.nonce = self.encoder.nonce = self.rpc_encoder.nonce = nonce
 
     def _received(self, nbytes: int) -> None:
         with self._rx_lock:
@@ -208,7 +295,8 @@ class Bus:
             payload = sample.payload.to_bytes()
             self._received(len(payload))
             try:
-                env = protocol.decode(payload, self.run, k, self.limits, expect, self.secret)
+                env = protocol.decode(payload, self.run, k, self.limits, expect, nonce=self.nonce)
+                self.fresh.check(k, env)
             except ProtocolError as e:
                 self.drops.drop(k, payload, e)
                 return
@@ -235,7 +323,7 @@ class Bus:
         """A query's payload, validated (None, and dropped, when it is not a valid ``expect``)."""
         payload = query.payload.to_bytes() if query.payload is not None else b""
         try:
-            return protocol.decode(payload, self.run, None, self.limits, expect, self.secret)
+            return protocol.decode(payload, self.run, None, self.limits, expect, nonce=self.nonce)
         except ProtocolError as e:
             self.drops.drop(str(query.key_expr), payload, e)
             return None
@@ -255,7 +343,7 @@ class Bus:
             data = rep.ok.payload.to_bytes()
             self._received(len(data))
             try:
-                return protocol.decode(data, self.run, str(rep.ok.key_expr), self.limits, expect, self.secret)
+                return protocol.decode(data, self.run, str(rep.ok.key_expr), self.limits, expect, nonce=self.nonce)
             except ProtocolError as e:
                 self.drops.drop(key, data, e)
         return None

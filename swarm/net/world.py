@@ -36,7 +36,8 @@ from swarm.core.geometry import last_heading, window_slices
 from swarm.planners.config import PlannerConfig, config_to_dict
 from swarm.core.result import RunResult
 from world.scenario import Scenario
-from swarm.net.transport import Bus, open_session
+from swarm.net.credentials import Credentials
+from swarm.net.transport import Bus, ConnectError, join
 from world.model import World
 
 log = logging.getLogger(__name__)
@@ -72,7 +73,7 @@ class WorldProcess:
         bus.limits = P.Limits(self.shape, self.n, scenario.steps)
         self.config_msg = P.RunConfig(grid.source, grid.height, grid.width, self.n, scenario.steps, scenario.seed,
                                       algorithm, [(int(r), int(c)) for r, c in scenario.starts],
-                                      config_to_dict(config), deadline_s)
+                                      config_to_dict(config), deadline_s, bus.nonce or b"")
         self.step = 0
         self.observations: dict[int, P.ObservationMsg] = {}
         self.state_msg: P.StateMsg | None = None
@@ -202,8 +203,10 @@ class WorldProcess:
             left = deadline - time.monotonic()
             if left <= 0:
                 missing = sorted(set(range(self.n)) - self.present)
-                raise WorldError(f"robots did not join within {self.start_timeout_s:.0f} s: "
-                                 + ", ".join(P.role_of_robot(i) for i in missing))
+                secured = " or refused by it (no certificate of this run's CA)" if self.bus.signer else ""
+                raise WorldError(f"robots never joined within {self.start_timeout_s:.0f} s: "
+                                 + ", ".join(P.role_of_robot(i) for i in missing)
+                                 + f" (not started, unable to reach the router{secured})")
             self.drain(min(left, 0.5))
 
     def move_wait_s(self) -> float:
@@ -362,8 +365,12 @@ def step_timing(moves: dict[int, P.MoveMsg], t_step: float, t_moves: float, t_en
 
 def main(connect: list[str], run: str, scenario: Scenario, algorithm: str, config: PlannerConfig,
          deadline_s: float = 30.0, start_timeout_s: float = 60.0, snapshot: str | None = None,
-         resume: bool = False) -> int:
-    bus = Bus(open_session("client", connect=connect), run, "world", secret=P.secret_from_env())
+         resume: bool = False, creds: Credentials | None = None, nonce: bytes | None = None) -> int:
+    try:
+        bus = join(connect, run, "world", creds, nonce)
+    except ConnectError as e:
+        log.error("%s", e)
+        return 1
     try:
         WorldProcess(bus, scenario, algorithm, config, deadline_s, start_timeout_s, snapshot).run(resume)
         code = 0

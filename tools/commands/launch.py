@@ -11,6 +11,8 @@ import logging
 import sys
 
 from swarm.net.commands import check_run_id, endpoints
+from swarm.net.credentials import Authority, CredentialError, private_dir
+from swarm.net.transport import scheme_of
 from swarm.net.faults import FaultSpecError, parse_fault
 from swarm.net.supervisor import LaunchError, Supervisor, Terminated, install_signal_handlers, new_run_id, write_result
 from swarm.planners import planner_class
@@ -22,15 +24,40 @@ from tools.plots import plot_fig5
 log = logging.getLogger("swarm")
 
 
+def check_security(args: argparse.Namespace) -> None:
+    """--listen, --credentials, --keep-credentials and --insecure fit together (OptionError if not)."""
+    if args.insecure and (args.credentials or args.keep_credentials):
+        raise OptionError("--insecure runs without credentials: drop --credentials/--keep-credentials")
+    if args.listen:
+        endpoints([args.listen], "--listen")
+        want = "tcp" if args.insecure else "tls"
+        if scheme_of(args.listen) != want:
+            raise OptionError(f"--listen {args.listen}: a{'n insecure' if args.insecure else ' secured'} run listens "
+                              f"on {want}/IP:PORT" + ("" if args.insecure else " (or add --insecure)"))
+    if args.external_robots and not args.insecure and not args.credentials:
+        raise OptionError("--external-robots needs --credentials DIR (a CA made by `swarm credentials init DIR`, "
+                          "which issues the robots' certificates), or --insecure")
+    if args.credentials:
+        try:
+            Authority.load(args.credentials)
+        except CredentialError as e:
+            raise OptionError(f"--credentials: {e}") from None
+    if args.keep_credentials:
+        try:
+            private_dir(args.keep_credentials)
+        except CredentialError as e:
+            raise OptionError(f"--keep-credentials: {e}") from None
+
+
 def run(args: argparse.Namespace) -> int:
     scenario = scenario_from(args)
     config = planner_config(args)
     if not planner_class(args.algorithm).distributed:
         raise OptionError(f"--algorithm {args.algorithm} reads the ground truth: it runs in `swarm sim` only")
-    if args.listen:
-        endpoints([args.listen], "--listen")
+    check_security(args)
     if args.external_robots and not args.listen:
-        raise OptionError("--external-robots needs --listen tcp/IP:PORT so that robots can reach the router")
+        raise OptionError(f"--external-robots needs --listen {'tcp' if args.insecure else 'tls'}/IP:PORT so that "
+                          "robots can reach the router")
     try:
         faults = [parse_fault(f, scenario.robots) for f in args.fault or []]
     except FaultSpecError as e:
@@ -41,7 +68,8 @@ def run(args: argparse.Namespace) -> int:
     record = None if args.no_record else (args.record or f"recordings/{run_id}.mcap")
     sup = Supervisor(scenario, args.algorithm, config, args.listen, args.external_robots, run_id,
                      deadline_s=args.deadline, join_timeout_s=args.join_timeout,
-                     progress=sys.stderr.isatty() and not args.quiet, record=record, faults=faults)
+                     progress=sys.stderr.isatty() and not args.quiet, record=record, faults=faults,
+                     secure=not args.insecure, ca_dir=args.credentials, keep_credentials=args.keep_credentials)
     install_signal_handlers()
     try:
         result = sup.run()

@@ -8,8 +8,11 @@ line on stderr and exit code 2.
 
 from __future__ import annotations
 
+from pathlib import Path
+
+from swarm.net.credentials import CredentialError, Credentials
 from swarm.net.protocol import RUN_ID
-from swarm.net.transport import lease_ms, parse_endpoint
+from swarm.net.transport import lease_ms, parse_endpoint, scheme_of
 from swarm.planners.config import OptionError
 
 
@@ -33,3 +36,19 @@ def check_run_id(run: str) -> str:
     if not RUN_ID.match(run):
         raise OptionError(f"--run {run!r}: use 1-64 letters, digits, '-' or '_'")
     return run
+
+
+def credentials(directory: str | None, role: str, endpoints: list[str], check: bool = True) -> Credentials | None:
+    """``role``'s credentials in ``directory`` (--credentials), checked to fit the endpoints: tls/
+    ones need credentials, tcp/ ones (an --insecure run) take none."""
+    schemes = {scheme_of(e) for e in endpoints}
+    if directory is None:
+        if "tls" in schemes:
+            raise OptionError("tls/ endpoints need --credentials DIR (made by `swarm credentials init/issue`)")
+        return None
+    if "tcp" in schemes:
+        raise OptionError("--credentials is for tls/ endpoints: a tcp/ endpoint is an insecure run's")
+    try:
+        return Credentials.of(Path(directory), role, check)
+    except CredentialError as e:
+        raise OptionError(f"--credentials: {e}") from None

@@ -5,8 +5,9 @@ from __future__ import annotations
 import argparse
 
 from swarm.net import recorder
-from swarm.net.commands import check_run_id, endpoints
+from swarm.net.commands import check_run_id, credentials, endpoints
 
 
 def run(args: argparse.Namespace) -> int:
-    return recorder.main(endpoints(args.connect, "--connect"), check_run_id(args.run), args.out, args.meta, args.map)
+    return recorder.main(endpoints(args.connect, "--connect"), check_run_id(args.run), args.out, args.meta, args.map,
+                         credentials(args.credentials, "recorder", args.connect))

@@ -6,7 +6,7 @@ import argparse
 import sys
 
 from swarm.net import robot
-from swarm.net.commands import check_run_id, endpoints
+from swarm.net.commands import check_run_id, credentials, endpoints
 from swarm.planners.config import OptionError
 
 
@@ -16,8 +16,10 @@ def run(args: argparse.Namespace) -> int:
     if not 0 <= args.drop_token <= 1 or args.delay_token < 0:
         raise OptionError("--drop-token must be in [0, 1] and --delay-token >= 0")
     try:
-        return robot.main(endpoints(args.connect, "--connect"), check_run_id(args.run), args.id, args.timeout,
-                          robot.Faults(args.drop_token, args.delay_token))
+        connect = endpoints(args.connect, "--connect")
+        creds = credentials(args.credentials, f"robot{args.id}", connect, check=False)
+        return robot.main(connect, check_run_id(args.run), args.id, args.timeout,
+                          robot.Faults(args.drop_token, args.delay_token), creds)
     except robot.RobotError as e:
         print(f"swarm robot: {e}", file=sys.stderr)
         return 1

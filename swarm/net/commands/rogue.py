@@ -5,9 +5,9 @@ from __future__ import annotations
 import argparse
 
 from swarm.net import rogue
-from swarm.net.commands import check_run_id, endpoints
+from swarm.net.commands import check_run_id, credentials, endpoints
 
 
 def run(args: argparse.Namespace) -> int:
     return rogue.main(endpoints(args.connect, "--connect"), check_run_id(args.run), args.key, args.from_step,
-                      args.seconds)
+                      args.seconds, credentials(args.credentials, "rogue", args.connect), args.robots)

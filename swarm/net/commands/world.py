@@ -6,7 +6,7 @@ import argparse
 import json
 
 from swarm.net import world as process
-from swarm.net.commands import check_run_id, endpoints
+from swarm.net.commands import check_run_id, credentials, endpoints
 from swarm.net.run_info import config_of, scenario_of
 from swarm.planners.config import OptionError
 from world.maps import MapError
@@ -19,5 +19,10 @@ def run(args: argparse.Namespace) -> int:
         scenario, config = scenario_of(meta), config_of(meta)
     except (ValueError, ScenarioError, MapError) as e:
         raise OptionError(f"--meta: {e}") from None
+    try:
+        nonce = bytes.fromhex(meta["nonce"]) if meta.get("nonce") else None
+    except ValueError:
+        raise OptionError("--meta: nonce must be hex") from None
     return process.main(endpoints(args.connect, "--connect"), check_run_id(args.run), scenario, meta["algorithm"],
-                        config, args.deadline, args.join_timeout, args.snapshot, args.resume)
+                        config, args.deadline, args.join_timeout, args.snapshot, args.resume,
+                        credentials(args.credentials, "world", args.connect), nonce)

@@ -1,0 +1,88 @@
+"""The router's access control for a secured run: Zenoh's ACL, default deny, by certificate
+common name (see :mod:`swarm.net.credentials` for who holds which name).
+
+What each role may do (every key below ``binswarm/<run>/``; the supervisor is the router's own
+session, which the ACL does not filter):
+
+- every member (world, recorder, robots, a relay router, the viewer, a rogue): subscribe to the
+  run's keys and liveliness, and receive what is put there;
+- ``robotK``: put on ``robot/K/**`` only, declare only ``alive/robotK``, serve and answer queries
+  on ``robot/K/held`` only, and ask the world (config, state, moves) and its peers (held);
+- ``world``: put on ``world/**``, declare ``alive/world``, serve and answer queries on ``world/**``;
+- ``recorder``: subscribe, and declare ``alive/recorder`` (the supervisor waits for it);
+- ``router`` (a relay on another host): what any robot may do, for the robots behind it; its own
+  ACL holds each of them to its own keys where it connects;
+- ``rogue``, ``viewer``: nothing but subscribe;
+- on a relay router, the main router it connects to (common name ``supervisor``): anything.
+
+Anything else, and anyone without a certificate of the run's CA, is refused.
+"""
+
+from __future__ import annotations
+
+from swarm.net import protocol as P
+
+READ_IN = ["declare_subscriber", "declare_liveliness_subscriber", "liveliness_query"]
+READ_OUT = ["put", "delete", "liveliness_token", "declare_subscriber", "declare_liveliness_subscriber",
+            "declare_queryable"]
+
+
+def _rule(rid: str, messages: list[str], flows: list[str], keys: list[str]) -> dict:
+    return {"id": rid, "messages": messages, "flows": flows, "permission": "allow", "key_exprs": keys}
+
+
+def _writer(rid: str, puts: list[str], token: str, serves: list[str]) -> list[dict]:
+    """A role's own keys: put there, hold its liveliness token, serve queries (and answer them)."""
+    rules = [_rule(f"{rid}-put", ["put", "delete"], ["ingress"], puts),
+             _rule(f"{rid}-alive", ["liveliness_token"], ["ingress"], [token])]
+    if serves:
+        rules += [_rule(f"{rid}-serve", ["declare_queryable", "reply"], ["ingress"], serves),
+                  _rule(f"{rid}-asked", ["query"], ["egress"], serves)]
+    return rules
+
+
+def asked_of_robots(run: str) -> list[str]:
+    """What a robot may ask: the world's config, state and moves, and any robot's held token."""
+    return [P.key_config(run), P.key_state(run), P.key_moves_query(run), P.key_held(run, "*")]
+
+
+ALL = ["put", "delete", "declare_subscriber", "query", "reply", "declare_queryable", "liveliness_token",
+       "declare_liveliness_subscriber", "liveliness_query"]
+
+
+def access_control(run: str, robots: int, upstream: str | None = None) -> dict:
+    """The ``access_control`` section of the router's config for ``run`` with ``robots`` robots.
+    A relay router passes ``upstream``, the common name of the router it connects to, which may
+    do anything in the run (its own ACL held every process on its side), and may serve ``run``
+    ``*`` (any run)."""
+    every = f"{P.root(run)}/**"
+    rules = [_rule("read-in", READ_IN, ["ingress"], [every]),
+             _rule("read-out", READ_OUT, ["egress"], [every]),
+             _rule("ask", ["query"], ["ingress"], asked_of_robots(run)),
+             _rule("answered", ["reply"], ["egress"], asked_of_robots(run)),
+             *_writer("world", [f"{P.root(run)}/world/**"], P.key_alive(run, "world"), [f"{P.root(run)}/world/**"]),
+             _rule("recorder-alive", ["liveliness_token"], ["ingress"], [P.key_alive(run, "recorder")]),
+             *_writer("relay", [f"{P.root(run)}/robot/*/**"], P.key_alive(run, "robot$*"), [P.key_held(run, "*")])]
+    subjects = [{"id": "members", "cert_common_names": ["world", "recorder", "router", "rogue", "viewer",
+                                                        *(P.role_of_robot(k) for k in range(robots))]},
+                {"id": "world", "cert_common_names": ["world"]},
+                {"id": "recorder", "cert_common_names": ["recorder"]},
+                {"id": "router", "cert_common_names": ["router"]},
+                {"id": "robots", "cert_common_names": ["router", *(P.role_of_robot(k) for k in range(robots))]}]
+    policies = [{"rules": ["read-in", "read-out"], "subjects": ["members"]},
+                {"rules": ["ask", "answered"], "subjects": ["robots"]},
+                {"rules": ["world-put", "world-alive", "world-serve", "world-asked"], "subjects": ["world"]},
+                {"rules": ["recorder-alive"], "subjects": ["recorder"]},
+                {"rules": ["relay-put", "relay-alive", "relay-serve", "relay-asked"], "subjects": ["router"]}]
+    for k in range(robots):
+        role = P.role_of_robot(k)
+        own = _writer(role, [f"{P.root(run)}/robot/{k}/**"], P.key_alive(run, role), [P.key_held(run, k)])
+        rules += own
+        subjects.append({"id": role, "cert_common_names": [role]})
+        policies.append({"rules": [r["id"] for r in own], "subjects": [role]})
+    if upstream is not None:
+        rules.append(_rule("upstream", ALL, ["ingress", "egress"], [every]))
+        subjects.append({"id": "upstream", "cert_common_names": [upstream]})
+        policies.append({"rules": ["upstream"], "subjects": ["upstream"]})
+    return {"enabled": True, "default_permission": "deny", "rules": rules, "subjects": subjects,
+            "policies": policies}

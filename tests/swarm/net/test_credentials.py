@@ -1,0 +1,118 @@
+"""The run's CA and certificates: what they admit, where they are written, how a wrong one is told."""
+
+import json
+import os
+import stat
+
+import pytest
+import zenoh
+
+from swarm.net import protocol as P
+from swarm.net.acl import access_control
+from swarm.net.credentials import Authority, CredentialError, Credentials, common_name, load_cert, public_key
+from swarm.net.transport import ConnectError, free_port, open_session
+
+
+@pytest.fixture
+def ca_dir(tmp_path):
+    d = tmp_path / "ca"
+    ca = Authority.new()
+    ca.save(d)
+    for role in ("robot1", "robot3", "world"):
+        ca.issue(role).write(d)
+    ca.issue("supervisor", ("127.0.0.1",)).write(d)
+    return d
+
+
+def mode(path) -> int:
+    return stat.S_IMODE(os.stat(path).st_mode)
+
+
+def test_keys_are_private_and_certificates_name_their_role(ca_dir):
+    assert mode(ca_dir) == 0o700
+    assert mode(ca_dir / "ca.key") == mode(ca_dir / "robot1.key") == 0o600
+    cert = load_cert((ca_dir / "robot1.pem").read_bytes())
+    assert common_name(cert) == "robot1"
+    Authority.load(ca_dir).check(cert, "robot1")
+    creds = Credentials.of(ca_dir, "robot1")
+    assert set(creds.certificates()) == {"ca", "robot1", "robot3", "world", "supervisor"}
+    assert all("PRIVATE" not in pem for pem in creds.certificates().values())
+    tls = creds.tls(listening=False)
+    assert tls["enable_mtls"] and "connect_private_key" in tls and "listen_private_key" not in tls
+    assert "PRIVATE" not in json.dumps(tls)  # paths, never the key itself
+
+
+def test_wrong_credentials_are_one_line(ca_dir, tmp_path):
+    other = tmp_path / "other"
+    Authority.new().save(other)
+    Authority.new().issue("robot1").write(other)  # a certificate of yet another CA
+    (other / "robot3.pem").write_bytes((ca_dir / "robot3.pem").read_bytes())
+    (other / "robot3.key").write_bytes((ca_dir / "robot1.key").read_bytes())  # not its key
+    cases = [(tmp_path / "nowhere", "robot1", "does not exist"), (ca_dir, "robot2", "no certificate for robot2"),
+             (other, "robot1", "not issued by this run's CA"), (ca_dir, "robot 1", "role"),
+             (other, "robot3", "not issued by this run's CA")]
+    for d, role, why in cases:
+        with pytest.raises(CredentialError) as e:
+            Credentials.of(d, role)
+        assert why in str(e.value) and "\n" not in str(e.value)
+    (ca_dir / "robot9.pem").write_bytes((ca_dir / "robot1.pem").read_bytes())
+    (ca_dir / "robot9.key").write_bytes((ca_dir / "robot1.key").read_bytes())
+    with pytest.raises(CredentialError, match="for 'robot1', not 'robot9'"):
+        Credentials.of(ca_dir, "robot9")
+    with pytest.raises(CredentialError, match="no key here"):
+        Authority.load(ca_dir, need_key=False).issue("robot4")
+
+
+def test_a_signature_is_its_senders(ca_dir):
+    creds = Credentials.of(ca_dir, "robot1")
+    enc = P.Encoder("r", "robot1", signer=creds.signing_key(), nonce=b"12345678", incarnation=7)
+    payload = enc.encode(P.SenseRequest(1, 2))
+    assert P.verify_signature(payload, public_key((ca_dir / "robot1.pem").read_bytes()))
+    assert not P.verify_signature(payload, public_key((ca_dir / "robot3.pem").read_bytes()))
+    tampered = payload.replace(P.Encoder("r", "robot1").encode(P.SenseRequest(1, 2))[-3:], b"\x01\x02\x03")
+    assert not P.verify_signature(tampered, public_key((ca_dir / "robot1.pem").read_bytes()))
+    env = P.decode(payload, "r", None, nonce=b"12345678")  # a signed envelope is still a valid one
+    assert (env.sender, env.incarnation, env.msg) == ("robot1", 7, P.SenseRequest(1, 2))
+    with pytest.raises(P.ProtocolError, match="another run"):
+        P.decode(payload, "r", None, nonce=b"87654321")
+
+
+@pytest.fixture
+def router(ca_dir):
+    port = free_port()
+    ep = f"tls/127.0.0.1:{port}"
+    session = open_session("router", listen=[ep], creds=Credentials.of(ca_dir, "supervisor"),
+                           acl=access_control("r", 4))
+    yield ep
+    session.close()
+
+
+def test_only_holders_of_a_run_certificate_join(router, ca_dir, tmp_path):
+    ok = open_session("client", connect=[router], creds=Credentials.of(ca_dir, "robot1"), connect_timeout_ms=3000)
+    ok.close()
+    other = tmp_path / "other"
+    ca2 = Authority.new()
+    ca2.save(other)
+    ca2.issue("robot1").write(other)
+    with pytest.raises(ConnectError) as e:  # credentials of another CA altogether
+        open_session("client", connect=[router], creds=Credentials.of(other, "robot1"), connect_timeout_ms=1500)
+    assert "the router's certificate is not from the CA" in str(e.value) and "\n" not in str(e.value)
+    (other / "ca.pem").write_bytes((ca_dir / "ca.pem").read_bytes())  # the run's CA, a certificate of another
+    with pytest.raises(ConnectError) as e:
+        open_session("client", connect=[router], creds=Credentials.of(other, "robot1", check=False),
+                     connect_timeout_ms=1500)
+    assert "the certificate of 'robot1' was not issued by this run's CA" in str(e.value)
+    plain = router.replace("tls/", "tcp/")
+    with pytest.raises(ConnectError):  # no TLS at all
+        open_session("client", connect=[plain], connect_timeout_ms=1500)
+    conf = {"mode": "client", "connect": {"endpoints": [router], "timeout_ms": 1500},
+            "scouting": {"multicast": {"enabled": False}, "gossip": {"enabled": False}},
+            "transport": {"link": {"tls": {"root_ca_certificate": str(ca_dir / "ca.pem")}}}}
+    with pytest.raises(zenoh.ZError):  # TLS, but no client certificate
+        zenoh.open(zenoh.Config.from_json5(json.dumps(conf)))
+
+
+def test_no_router_is_told_apart(ca_dir):
+    ep = f"tls/127.0.0.1:{free_port()}"
+    with pytest.raises(ConnectError, match="no router answers there"):
+        open_session("client", connect=[ep], creds=Credentials.of(ca_dir, "robot1"), connect_timeout_ms=500)

@@ -112,18 +112,29 @@ def swarm_runner(tmp_path):
     assert not left, f"processes left behind: {left}"
 
 
+def resigned(recording: Path, env: dict) -> bytes:
+    """``env`` (a raw envelope, changed) signed again with the key of the sender it names, from the
+    credentials the run kept beside its recording (``creds/``): an authentic but wrong message."""
+    from swarm.net import protocol as P
+    from swarm.net.credentials import Credentials
+
+    env = {k: v for k, v in env.items() if k not in ("sig", "mac")}
+    return P.pack_envelope(env, Credentials.of(recording.parent / "creds", env["sender"]).signing_key())
+
+
 @pytest.fixture(scope="session")
 def recorded_run(tmp_path_factory):
     """One real recorded swarm run, shared by the recording tests: (mcap path, run result dict).
 
-    Scenario: random:20x20:seed=3, 4 robots, 30 steps, seed 5, proposed.
+    Scenario: random:20x20:seed=3, 4 robots, 30 steps, seed 5, proposed. The run's credentials
+    are kept beside it (``creds/``), so that tests can forge authentic messages (:func:`resigned`).
     """
     tmp = tmp_path_factory.mktemp("recorded")
     s = Swarm(tmp)
     try:
         mcap = tmp / "run.mcap"
         code, _, err, doc = s.launch("--map", "random:20x20:seed=3", "--robots", "4", "--steps", "30", "--seed", "5",
-                                     "--record", str(mcap))
+                                     "--record", str(mcap), "--keep-credentials", str(tmp / "creds"))
         assert code == 0, err[-2000:]
         yield mcap, doc
     finally:

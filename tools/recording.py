@@ -12,8 +12,8 @@ accounting is kept on the way: records and bytes per key, samples that did not v
 per sender the envelope sequence numbers, so gaps and duplicates can be found. It reads every
 layout a run may have: the observations in one message from the world (``world/sensed``) or, in
 recordings made before that, one per robot (``robot/K/obs``, and ``world/served/obs/K`` for
-those the world served); a token handed on (``robot/K/token``) or served by a robot that held it
-(``robot/K/served``); with ``--chains local``, instead of tokens, the part robot K's decision
+those the world served); a token robot K handed on to robot J (``robot/K/token/J``; in
+recordings before, ``robot/J/token``) or served by a robot that held it (``robot/K/served``); with ``--chains local``, instead of tokens, the part robot K's decision
 wrote for robot J, a robot that waited for it (``robot/K/part/J``, swarm.core.chains).
 """
 

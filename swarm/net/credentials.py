@@ -14,7 +14,6 @@ issued), and ``ROLE.pem`` / ``ROLE.key`` per process. Directories are made 0700 
 
 from __future__ import annotations
 
-import datetime as dt
 import os
 import re
 from dataclasses import dataclass
@@ -46,6 +45,8 @@ def check_role(role: str) -> str:
 def private_dir(path: str | os.PathLike) -> Path:
     """``path`` as a directory only its owner can enter (made if missing)."""
     p = Path(path)
+    if p.exists() and not p.is_dir():
+        raise CredentialError(f"{p} is not a directory")
     try:
         p.mkdir(mode=0o700, parents=True, exist_ok=True)
         os.chmod(p, 0o700)
@@ -107,6 +108,8 @@ class Authority:
 
     @classmethod
     def new(cls, name: str = "binswarm run CA") -> "Authority":
+        import datetime as dt
+
         from cryptography import x509
 
         key = Ed25519PrivateKey.generate()
@@ -151,6 +154,7 @@ class Authority:
         if self.key is None:
             raise CredentialError("this CA has no key here: certificates are issued where `swarm credentials init` ran")
         check_role(role)
+        import datetime as dt
         import ipaddress
 
         from cryptography import x509

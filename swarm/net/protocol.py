@@ -33,8 +33,6 @@ secret=)`` still checks those.
 
 from __future__ import annotations
 
-import hashlib
-import hmac
 import re
 import sys
 import threading
@@ -582,6 +580,11 @@ class Signer(Protocol):
 
 
 def _mac(secret: bytes, packed: bytes) -> bytes:
+    """(Legacy recordings) HMAC-SHA256, imported here: hashlib maps OpenSSL's libcrypto (4 MB of a
+    robot's memory) and no live process needs it any more."""
+    import hashlib
+    import hmac
+
     return hmac.new(secret, packed, hashlib.sha256).digest()[:MAC_BYTES]
 
 
@@ -630,6 +633,13 @@ class Encoder:
         if self.signer is None:
             return packed
         return _with_entry(packed, _SIG_ENTRY, self.signer.sign(packed))
+
+
+def pack_envelope(env: dict, signer: Signer | None = None) -> bytes:
+    """A raw envelope (a dict as :func:`unpack_envelope` gives it, without ``sig``) packed and
+    signed as its sender's Encoder would: for tools and tests that rewrite recorded messages."""
+    packed = msgpack.packb(env, use_bin_type=True)
+    return packed if signer is None else _with_entry(packed, _SIG_ENTRY, signer.sign(packed))
 
 
 def _with_entry(packed: bytes, entry: bytes, value: bytes) -> bytes:
@@ -718,7 +728,7 @@ def check_mac(env: dict, secret: bytes) -> None:
     mac = env.pop("mac", None)
     if not isinstance(mac, bytes) or len(mac) != MAC_BYTES:
         raise ProtocolError("unsigned message in a run with a secret")
-    if not hmac.compare_digest(mac, _mac(secret, msgpack.packb(env, use_bin_type=True))):
+    if mac != _mac(secret, msgpack.packb(env, use_bin_type=True)):  # offline only: timing is no concern
         raise ProtocolError("bad signature")
 
 
@@ -727,7 +737,7 @@ def _check_signed(payload: bytes, secret: bytes) -> None:
     writes it (a fixmap ending in the mac entry) is checked on its own bytes; anything else goes
     through :func:`check_mac`."""
     signed = _signed_part(payload, _MAC_ENTRY, MAC_BYTES)
-    if signed is not None and hmac.compare_digest(_mac(secret, signed[0]), signed[1]):
+    if signed is not None and _mac(secret, signed[0]) == signed[1]:
         return
     check_mac(unpack_envelope(payload), secret)
 

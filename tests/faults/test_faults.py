@@ -179,11 +179,21 @@ def test_decision_chain_faults(swarm_runner, clean, spec):
     assert "went around" in err
 
 
-def test_garbage_everywhere_changes_nothing(swarm_runner, clean):
-    doc, err, mcap = run_fault(swarm_runner, "garbage:all@1", "--deadline", "4")
+@pytest.mark.parametrize("security", ["secured", "insecure"])
+def test_garbage_everywhere_changes_nothing(swarm_runner, clean, security):
+    """Secured (the default), the rogue's certificate admits it to the bus but grants it no key:
+    the router drops all it puts, so not one message of it is recorded. --insecure, it reaches
+    every receiver, which must drop it (it lacks the run's nonce)."""
+    extra = ("--insecure",) if security == "insecure" else ()
+    doc, err, mcap = run_fault(swarm_runner, "garbage:all@1", "--deadline", "4", *extra)
     assert doc == clean == swarm_runner.sim(*SCENARIO)
     a = analyse_file(mcap)
-    assert a.doc["message_totals"]["invalid"] > 100  # the garbage was there, and was refused
+    if security == "secured":
+        assert a.doc["message_totals"]["invalid"] == 0 and not a.doc["message_totals"]["unattributed"]
+        assert a.doc["provenance"]["mode"] == "certificates" and "rogue" in a.doc["provenance"]["certificates"]
+    else:
+        assert a.doc["message_totals"]["invalid"] > 100  # the garbage was there, and was refused
+        assert a.doc["provenance"]["mode"] == "none"
     assert a.doc["gaps"] == 0 and a.doc["duplicates"] == 0
     # garbage on the done key did not end the recording early: it holds the whole run
     assert a.doc["steps"] == 30 and a.doc["coverage"] == doc["coverage"]

@@ -10,6 +10,7 @@ from mcap.reader import make_reader
 from mcap.writer import CompressionType, Writer
 
 from swarm.net import protocol as P
+from swarm.net.credentials import Credentials
 from swarm.net.recording_format import (KIND_LIVELINESS, MAP_ATTACHMENT, MESSAGE_ENCODING, RUN_METADATA,
                                         channel_metadata)
 from swarm.cli import build_parser
@@ -201,10 +202,11 @@ def test_invalid_records_are_counted(recorded_run, tmp_path):
     path, _ = recorded_run
     rec = read_recording(path)
     move = next(r for r in rec.records if r.topic == P.key_move(rec.run, 0))
-    secret = getattr(rec, "secret", None)
-    enc = P.Encoder(rec.run, "robot0", secret) if secret else P.Encoder(rec.run, "robot0")
+    first = envelope(move)
+    enc = P.Encoder(rec.run, "robot0", signer=Credentials.of(path.parent / "creds", "robot0").signing_key(),
+                    nonce=first["n"], incarnation=first["i"])
     enc.seq = 10_000
-    # fails validation (off the map), but it is robot0's envelope (signed, if the run has a secret)
+    # fails validation (off the map), but it is robot0's envelope (signed with its key)
     bad = type(move)(move.topic, move.kind, move.log_time + 1, move.publish_time, move.sequence,
                      enc.encode(P.MoveMsg(0, 3, (999, 999), [], {})))
     garbage = type(move)(move.topic, move.kind, move.log_time + 2, move.publish_time, move.sequence, b"\xc1junk")
@@ -241,11 +243,10 @@ def test_user_mistakes_are_one_line(recorded_run, tmp_path, capsys):
 def test_forged_envelopes_do_not_count_against_a_sender(recorded_run, tmp_path):
     path, _ = recorded_run
     rec = read_recording(path)
-    if getattr(rec, "secret", None) is None:
-        pytest.skip("this run has no secret: every envelope of the run id is its sender's")
+    assert rec.provenance.signed  # a secured run: an envelope is its sender's only with its signature
     move = next(r for r in rec.records if r.topic == P.key_move(rec.run, 0))
     env = envelope(move)
-    env.pop("mac", None)
+    env.pop("sig")
     env["seq"] = 3  # would be a duplicate if it counted
     forged = type(move)(move.topic, move.kind, move.log_time + 1, move.publish_time, move.sequence,
                         msgpack.packb(env, use_bin_type=True))
@@ -262,13 +263,13 @@ def test_a_robot_marked_dead_stops_its_path(recorded_run, tmp_path):
         if r.topic != P.key_step(run):
             return r.data
         env = envelope(r)
-        env.pop("mac", None)  # re-written by hand: the copy drops the run secret below
+        env.pop("sig", None)  # re-written by hand: the copy drops the certificates below
         if env["body"]["step"] >= 20:
             env["body"]["alive"][3] = False
         return msgpack.packb(env, use_bin_type=True)
 
     def unsigned(meta):
-        meta.pop("secret", None)
+        meta.pop("certificates", None)
         return meta
 
     doc = analyse.analyse_file(rewrite(path, tmp_path / "dead.mcap", data=dead_from_20, meta=unsigned)).doc

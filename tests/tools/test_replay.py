@@ -14,6 +14,7 @@ from swarm.cli import main
 from swarm.net import protocol as P
 from swarm.net.recorder import McapSink, Sample
 from swarm.net.transport import free_port, open_session
+from tests.conftest import resigned
 from tests.tools.test_analyse import torn_in_last_chunk
 from tools.recording import read_recording
 from tools.replay import load, verify
@@ -28,16 +29,14 @@ def test_verify_reproduces_every_decision(recorded_run, capsys):
 
 def tampered_copy(src, dst, change):
     """Rewrite ``src`` with ``change(record) -> envelope dict | None`` applied to every sample; a
-    changed envelope is re-signed with the run's secret (an authentic but wrong message)."""
+    changed envelope is re-signed with its sender's key (an authentic but wrong message)."""
     rec = read_recording(src)
     sink = McapSink(dst, rec.meta, rec.map_text)
     for r in rec.records:
         env = change(r)
         data = r.data
         if env is not None:
-            env.pop("mac", None)
-            env["mac"] = P._mac(rec.secret, msgpack.packb(env, use_bin_type=True))
-            data = msgpack.packb(env, use_bin_type=True)
+            data = resigned(Path(src), env)
         sink.write(Sample(r.topic, r.kind, data, r.publish_time, r.log_time), sequence=r.sequence)
     sink.finish()
 
@@ -69,7 +68,7 @@ def test_verify_catches_a_forged_vbin(recorded_run, tmp_path, capsys):
     path, _ = recorded_run
 
     def change(r):
-        if r.kind != "sample" or not r.topic.endswith("/token"):
+        if r.kind != "sample" or "/token/" not in r.topic:
             return None
         env = P.unpack_envelope(r.data)
         if env["body"]["step"] != 12 or env["body"]["vbin_q"] is None:
@@ -140,7 +139,7 @@ def test_truncated_and_recovered(recorded_run, tmp_path, capsys):
 
 
 def test_unsigned_forgeries_are_ignored(recorded_run, tmp_path, capsys):
-    """A forged move without the run's signature is dropped like garbage: the run still verifies."""
+    """A forged move without its sender's signature is dropped like garbage: the run still verifies."""
     path, _ = recorded_run
     rec = read_recording(path)
     sink = McapSink(tmp_path / "spoofed.mcap", rec.meta, rec.map_text)
@@ -148,7 +147,7 @@ def test_unsigned_forgeries_are_ignored(recorded_run, tmp_path, capsys):
         sink.write(Sample(r.topic, r.kind, r.data, r.publish_time, r.log_time), sequence=r.sequence)
         if r.topic.endswith("/robot/1/move"):
             env = P.unpack_envelope(r.data)
-            env.pop("mac")
+            env.pop("sig")
             env["body"]["cell"] = [0, 0]
             sink.write(Sample(r.topic, r.kind, msgpack.packb(env, use_bin_type=True), r.publish_time, r.log_time + 1))
     sink.finish()

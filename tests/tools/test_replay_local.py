@@ -4,6 +4,8 @@ and a forged part, move or go-around fails."""
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import msgpack
 import numpy as np
 import pytest
@@ -11,6 +13,7 @@ import pytest
 from swarm.cli import main
 from swarm.net import protocol as P
 from swarm.net.recorder import McapSink, Sample
+from tests.conftest import resigned
 from tests.faults.test_faults import assert_legal
 from tools.analyse import analyse_file
 from tools.recording import RunIndex, read_recording
@@ -29,7 +32,7 @@ def local_run(tmp_path_factory):
     s = Swarm(tmp_path_factory.mktemp("local"))
     try:
         mcap = s.tmp / "local.mcap"
-        code, _, err, doc = s.launch(*LOCAL, "--record", str(mcap))
+        code, _, err, doc = s.launch(*LOCAL, "--record", str(mcap), "--keep-credentials", str(s.tmp / "creds"))
         assert code == 0, err[-2000:]
         yield mcap, doc
     finally:
@@ -38,7 +41,7 @@ def local_run(tmp_path_factory):
 
 def rewritten(src, dst, change) -> int:
     """Rewrite ``src`` with ``change(record, envelope) -> envelope | "drop" | None`` applied to
-    every valid-looking sample of the run; a changed envelope is re-signed with the run's secret
+    every valid-looking sample of the run; a changed envelope is re-signed with its sender's key
     (an authentic but wrong message). Returns how many samples were changed or dropped."""
     rec = read_recording(src)
     sink = McapSink(dst, rec.meta, rec.map_text)
@@ -55,9 +58,7 @@ def rewritten(src, dst, change) -> int:
             changed += 1
             continue
         if env is not None:
-            env.pop("mac", None)
-            env["mac"] = P._mac(rec.secret, msgpack.packb(env, use_bin_type=True))
-            data = msgpack.packb(env, use_bin_type=True)
+            data = resigned(Path(src), env)
             changed += 1
         sink.write(Sample(r.topic, r.kind, data, r.publish_time, r.log_time), sequence=r.sequence)
     sink.finish()
@@ -162,9 +163,11 @@ def test_a_local_chain_run_with_a_killed_robot_verifies(swarm_runner):
 
 
 def test_garbage_parts_are_dropped_under_local_chains(swarm_runner):
-    """The rogue floods every key, the part keys too: the paths are `swarm sim`'s, and it verifies."""
+    """The rogue floods every key, the part keys too (--insecure: so that it reaches the robots,
+    which must drop it): the paths are `swarm sim`'s, and it verifies."""
     mcap = swarm_runner.tmp / "garbage.mcap"
-    code, _, err, doc = swarm_runner.launch(*LOCAL, "--fault", "garbage:all@1", "--record", str(mcap), timeout=90)
+    code, _, err, doc = swarm_runner.launch(*LOCAL, "--fault", "garbage:all@1", "--record", str(mcap), "--insecure",
+                                            timeout=90)
     assert code == 0, err[-3000:]
     assert doc == swarm_runner.sim(*LOCAL)
     index = RunIndex.of(read_recording(mcap))

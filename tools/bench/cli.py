@@ -102,6 +102,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
            help="per-step deadline of the swarm runs (default: the planner's, as `swarm launch`)")
     option(w, "--swarm-record", modes=(SWARM,), flag=True,
            help="also run every size with the recorder on and report the recording's cost")
+    option(w, "--swarm-security", modes=(SWARM,), default="both", choices=("both", "on", "off"),
+           help="both (default): every size secured (mutual TLS, access control, signed messages, as `swarm launch`) "
+                "and --insecure, with the difference; on / off: one of them")
     option(w, "--swarm-map", modes=(SWARM, FAULTS), default=o.DEFAULT_SWARM_MAP, metavar="MAP",
            help=f"map (default {o.DEFAULT_SWARM_MAP})")
     option(w, "--fault-steps", modes=(FAULTS,), type=int, default=o.DEFAULT_FAULT_STEPS, metavar="K",

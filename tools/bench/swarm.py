@@ -16,8 +16,10 @@ schedule, swarm.core.chains, read from the in-process run of the same scenario: 
 schedule when the paths are the same as `sim`'s) and the chain's ms per hop, and the bytes and
 messages a robot receives per step when the robots report them (``rx_bytes``/``rx_msgs`` in the
 step timing; "—" otherwise). A size whose run fails is a row with its one-line reason; the next
-size still runs. The swarm and the in-process run get the same configuration (``--chains``
-included); with ``--chains local`` the files go to ``<out>/<algorithm>-local/``, so that they do
+size still runs. Security (``--swarm-security``): every size runs secured, as `swarm launch` does
+by default (mutual TLS, the router's access control, signed messages), and by default once more
+``--insecure`` right after, so that the row shows what security costs. The swarm and the
+in-process run get the same configuration (``--chains`` included); with ``--chains local`` the files go to ``<out>/<algorithm>-local/``, so that they do
 not replace the single chain's.
 """
 
@@ -73,6 +75,8 @@ class SwarmRow:
     chain_ms_per_hop: float = NAN
     failed: str | None = None  # the run's one-line reason, when it failed
     chains: str = "single"  # the decision chains of both runs (PlannerConfig.chains)
+    secure: bool = True  # the row's run was secured (mTLS, ACL, signatures), as `swarm launch` is by default
+    insecure_step_ms: float | None = None  # median step of the same scenario --insecure (security "both")
 
 
 def in_process(scenario, algorithm: str, config: PlannerConfig | None) -> tuple[float, RunResult, list[int]]:
@@ -85,11 +89,16 @@ def in_process(scenario, algorithm: str, config: PlannerConfig | None) -> tuple[
 
 
 def swarm_run(scenario, algorithm: str, record: str | None,
-              config: PlannerConfig | None = None, deadline_s: float | None = None) -> tuple[Supervisor, RunResult]:
-    run_id = new_run_id()
-    sup = Supervisor(scenario, algorithm, config or PlannerConfig(), run_id=run_id, join_timeout_s=120.0, record=record,
-                     deadline_s=deadline_s)
+              config: PlannerConfig | None = None, deadline_s: float | None = None,
+              secure: bool = True) -> tuple[Supervisor, RunResult]:
+    sup = supervisor(scenario, algorithm, config, deadline_s, secure, record)
     return sup, sup.run()
+
+
+def supervisor(scenario, algorithm: str, config: PlannerConfig | None, deadline_s: float | None, secure: bool,
+               record: str | None = None) -> Supervisor:
+    return Supervisor(scenario, algorithm, config or PlannerConfig(), run_id=new_run_id(), join_timeout_s=120.0,
+                      record=record, deadline_s=deadline_s, secure=secure)
 
 
 def median_step_ms(sup: Supervisor) -> float:
@@ -99,11 +108,14 @@ def median_step_ms(sup: Supervisor) -> float:
 
 def measure(robots: int, steps: int, algorithm: str, map_spec: str,
             config: PlannerConfig | None = None, record_dir: Path | None = None,
-            deadline_s: float | None = None) -> SwarmRow:
+            deadline_s: float | None = None, security: str = "on") -> SwarmRow:
+    """One size: the swarm (secured unless ``security`` is "off"; with "both" also --insecure,
+    right after, for the difference), and with ``record_dir`` once more with the recorder on."""
     scenario = build_scenario(map_spec, robots=robots, steps=steps, seed=robots)
     config = config or PlannerConfig()
     sim_ms, ref, sim_hops = in_process(scenario, algorithm, config)
-    sup = Supervisor(scenario, algorithm, config, run_id=new_run_id(), join_timeout_s=120.0, deadline_s=deadline_s)
+    secure = security != "off"
+    sup = supervisor(scenario, algorithm, config, deadline_s, secure)
     try:
         result: RunResult | None = sup.run()
         failed = None
@@ -114,15 +126,22 @@ def measure(robots: int, steps: int, algorithm: str, map_spec: str,
     med = {k: float(np.median([t.get(k, 0.0) for t in timing])) if timing else NAN for k in PHASES}
     p95 = {k: float(np.percentile([t.get(k, 0.0) for t in timing], 95)) if timing else NAN for k in PHASES}
     startup = (sup.ready_at - sup.started_at) if sup.ready_at else NAN
-    recorded = None
+    recorded = insecure = None
     if record_dir is not None and failed is None:
         try:
-            rec, _ = swarm_run(scenario, algorithm, str(record_dir / f"swarm-{robots}.mcap"), config, deadline_s)
+            rec, _ = swarm_run(scenario, algorithm, str(record_dir / f"swarm-{robots}.mcap"), config, deadline_s, secure)
             recorded = median_step_ms(rec)
         except LaunchError as e:
             log.warning("swarm bench: %d robots, recorded run failed: %s", robots, e)
+    if security == "both" and failed is None:
+        try:
+            plain, _ = swarm_run(scenario, algorithm, None, config, deadline_s, secure=False)
+            insecure = median_step_ms(plain)
+        except LaunchError as e:
+            log.warning("swarm bench: %d robots, insecure run failed: %s", robots, e)
     row = SwarmRow(robots, steps, startup, med, p95, sim_ms, result is not None and result.paths == ref.paths,
-                   recorded, map=map_spec, deadline_s=float(sup.deadline_s), failed=failed, chains=config.chains)
+                   recorded, map=map_spec, deadline_s=float(sup.deadline_s), failed=failed, chains=config.chains,
+                   secure=secure, insecure_step_ms=insecure)
     add_costs(row, sup, timing, sim_hops)
     return row
 
@@ -162,14 +181,14 @@ def out_dir(out: Path, algorithm: str, config: PlannerConfig) -> Path:
 
 def run_swarm_bench(sizes: tuple[int, ...], steps: int, algorithm: str, out: Path,
                     map_spec: str = DEFAULT_SWARM_MAP, config: PlannerConfig | None = None,
-                    record: bool = False, deadline_s: float | None = None) -> list[SwarmRow]:
+                    record: bool = False, deadline_s: float | None = None, security: str = "on") -> list[SwarmRow]:
     """One real swarm per size against the in-process step; with ``record`` every size runs a
     second time with the recorder on (files in ``out``). The files are rewritten after each size."""
     rows = []
     out.mkdir(parents=True, exist_ok=True)
     for n in sizes:
         log.info("swarm bench: %d robots", n)
-        rows.append(measure(n, steps, algorithm, map_spec, config, out if record else None, deadline_s))
+        rows.append(measure(n, steps, algorithm, map_spec, config, out if record else None, deadline_s, security))
         print(format_row(rows[-1]), flush=True)
         write(rows, out, algorithm, map_spec, (config or PlannerConfig()).chains)
     return rows
@@ -177,6 +196,7 @@ def run_swarm_bench(sizes: tuple[int, ...], steps: int, algorithm: str, out: Pat
 
 HEADER = (f"{'robots':>6} {'start-up s':>10} | {'step ms':>15} | {'sense':>11} {'exchange':>11} {'chain':>11} "
           f"{'move':>11} | {'in-process':>10} {'ratio':>6} | same paths | recorded step ms (overhead) | "
+          f"insecure step ms (security costs) | "
           f"{'CPU ms/step':>11} {'cores':>5} {'hops':>5} {'ms/hop':>6} {'RSS MB max/med':>14} {'rx B/msgs':>11}")
 
 
@@ -187,7 +207,7 @@ def format_row(r: SwarmRow) -> str:
     ratio = r.median["step_ms"] / r.sim_step_ms if r.sim_step_ms > 0 else float("nan")
     line = (f"{r.robots:>6} {r.startup_s:>10.2f} | {mp('step_ms'):>15} | {mp('sense'):>11} {mp('exchange'):>11} "
             f"{mp('chain_ms'):>11} {mp('move_ms'):>11} | {r.sim_step_ms:>10.2f} {ratio:>6.1f} | "
-            f"{'yes' if r.identical else 'NO':>10} | {recorded_text(r)} | "
+            f"{'yes' if r.identical else 'NO':>10} | {recorded_text(r)} | {security_text(r)} | "
             f"{r.cpu_ms_per_step:>11.1f} {cores_text(r):>5} {r.hops:>5g} {r.chain_ms_per_hop:>6.2f} {f'{r.rss_max_mb:.0f}/{r.rss_median_mb:.0f}':>14} {rx_text(r):>11}")
     return line + (f" | FAILED: {r.failed}" if r.failed else "")
 
@@ -207,9 +227,20 @@ def rx_text(r: SwarmRow) -> str:
 
 
 def recorded_text(r: SwarmRow) -> str:
-    if r.recorded_step_ms is None:
+    return _beside(r.recorded_step_ms, r.median["step_ms"])
+
+
+def security_text(r: SwarmRow) -> str:
+    """The insecure run's median step, and what security adds to it."""
+    return _beside(r.insecure_step_ms, r.median["step_ms"], reverse=True)
+
+
+def _beside(other: float | None, step: float, reverse: bool = False) -> str:
+    """``other`` ms and, in %, how much longer ``step`` is (``reverse``) or ``other`` is than ``step``."""
+    if other is None:
         return "-"
-    return f"{r.recorded_step_ms:.1f} ({100 * (r.recorded_step_ms / r.median['step_ms'] - 1):+.1f} %)"
+    more = step / other - 1 if reverse else other / step - 1
+    return f"{other:.1f} ({100 * more:+.1f} %)"
 
 
 def _num(x: float | None, fmt: str = ".3f") -> str:
@@ -224,7 +255,7 @@ def write(rows: list[SwarmRow], out: Path, algorithm: str, map_spec: str, chains
                     "map", "deadline_s", "cpu_ms_per_step", *[f"cpu_{g}_ms_per_step" for g in CPU_GROUPS],
                     "wall_ms_per_step",
                     "cpu_total_s", *[f"{k}_per_robot_step" for k in RX_KEYS], "rss_max_mb", "rss_median_mb",
-                    "chain_hops", "chain_ms_per_hop", "failed", "chains"])
+                    "chain_hops", "chain_ms_per_hop", "failed", "chains", "secure", "insecure_step_median_ms"])
         for r in rows:
             split = r.cpu_split_ms or {}
             w.writerow([r.robots, r.steps, f"{r.startup_s:.3f}", *[f"{r.median[k]:.3f}" for k in PHASES],
@@ -235,7 +266,8 @@ def write(rows: list[SwarmRow], out: Path, algorithm: str, map_spec: str, chains
                         _num(r.wall_ms_per_step),
                         _num(r.cpu_total_s), *[_num((r.rx or {}).get(k), ".1f") for k in RX_KEYS],
                         _num(r.rss_max_mb, ".1f"), _num(r.rss_median_mb, ".1f"), _num(r.hops, "g"),
-                        _num(r.chain_ms_per_hop), r.failed or "", r.chains])
+                        _num(r.chain_ms_per_hop), r.failed or "", r.chains, r.secure,
+                        "" if r.insecure_step_ms is None else f"{r.insecure_step_ms:.3f}"])
     (out / "swarm.json").write_text(json.dumps({"algorithm": algorithm, "map": map_spec, "chains": chains,
                                                 "rows": [_jsonable(r.__dict__) for r in rows]}, indent=1))
     (out / "swarm.md").write_text(markdown(rows, algorithm, map_spec, chains))
@@ -264,14 +296,15 @@ def markdown(rows: list[SwarmRow], algorithm: str, map_spec: str, chains: str = 
              f"rx = received per robot per step{hops})", "",
              "| robots | up and ready | swarm step | sense | exchange | decision chain | move | in-process step | "
              "CPU per step (cores busy) | chain hops | chain per hop | robot peak RSS max / median | rx bytes / msgs | "
-             "same paths as `sim` |",
-             "|" + "---|" * 14]
+             "same paths as `sim` | --insecure step (security costs) |",
+             "|" + "---|" * 15]
     for r in rows:
         same = "yes" if r.identical else ("failed: " + r.failed if r.failed else "no")
         lines.append(f"| {r.robots} | {r.startup_s:.2f} s | {mp(r, 'step_ms')} | {mp(r, 'sense')} | "
                      f"{mp(r, 'exchange')} | {mp(r, 'chain_ms')} | {mp(r, 'move_ms')} | {r.sim_step_ms:.2f} | "
                      f"{r.cpu_ms_per_step:.1f} ms ({cores_text(r)}) | {r.hops:g} | {r.chain_ms_per_hop:.2f} ms | "
-                     f"{r.rss_max_mb:.0f} / {r.rss_median_mb:.0f} MB | {rx_text(r).replace('/', ' / ')} | {same} |")
+                     f"{r.rss_max_mb:.0f} / {r.rss_median_mb:.0f} MB | {rx_text(r).replace('/', ' / ')} | {same} | "
+                     f"{security_text(r)} |")
     return "\n".join(lines) + "\n"
 
 
@@ -295,7 +328,7 @@ def run(args: argparse.Namespace) -> int:
         print(HEADER)
         run_swarm_bench(tuple(sizes), args.swarm_steps, algorithm, out_dir(Path(args.out), algorithm, config),
                         map_spec=args.swarm_map, config=config, record=args.swarm_record,
-                        deadline_s=args.swarm_deadline)
+                        deadline_s=args.swarm_deadline, security=args.swarm_security)
     where = "<algorithm>" + (f"-{config.chains}" if local else "")
     print(f"wrote {Path(args.out)}/{where}/swarm.csv, swarm.json, swarm.md; {time.perf_counter() - t0:.1f} s")
     return 0

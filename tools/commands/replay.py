@@ -15,6 +15,9 @@ def run(args: argparse.Namespace) -> int:
         raise OptionError(f"--speed must be >= 0, got {args.speed}")
     if args.listen:
         endpoints([args.listen], "--listen")
+        if not args.listen.startswith("tcp/"):
+            raise OptionError(f"--listen {args.listen}: a replay's bus is a plain local one, tcp/IP:PORT (the "
+                              "recorded messages keep their signatures)")
     try:
         rec = replay.load(args.file)
         if args.verify:

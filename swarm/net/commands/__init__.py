@@ -38,7 +38,7 @@ def check_run_id(run: str) -> str:
     return run
 
 
-def credentials(directory: str | None, role: str, endpoints: list[str], check: bool = True) -> Credentials | None:
+def credentials_for(directory: str | None, role: str, endpoints: list[str], check: bool = True) -> Credentials | None:
     """``role``'s credentials in ``directory`` (--credentials), checked to fit the endpoints: tls/
     ones need credentials, tcp/ ones (an --insecure run) take none."""
     schemes = {scheme_of(e) for e in endpoints}

@@ -5,9 +5,9 @@ from __future__ import annotations
 import argparse
 
 from swarm.net import recorder
-from swarm.net.commands import check_run_id, credentials, endpoints
+from swarm.net.commands import check_run_id, credentials_for, endpoints
 
 
 def run(args: argparse.Namespace) -> int:
     return recorder.main(endpoints(args.connect, "--connect"), check_run_id(args.run), args.out, args.meta, args.map,
-                         credentials(args.credentials, "recorder", args.connect))
+                         credentials_for(args.credentials, "recorder", args.connect))

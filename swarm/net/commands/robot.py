@@ -6,7 +6,7 @@ import argparse
 import sys
 
 from swarm.net import robot
-from swarm.net.commands import check_run_id, credentials, endpoints
+from swarm.net.commands import check_run_id, credentials_for, endpoints
 from swarm.planners.config import OptionError
 
 
@@ -17,7 +17,7 @@ def run(args: argparse.Namespace) -> int:
         raise OptionError("--drop-token must be in [0, 1] and --delay-token >= 0")
     try:
         connect = endpoints(args.connect, "--connect")
-        creds = credentials(args.credentials, f"robot{args.id}", connect, check=False)
+        creds = credentials_for(args.credentials, f"robot{args.id}", connect, check=False)
         return robot.main(connect, check_run_id(args.run), args.id, args.timeout,
                           robot.Faults(args.drop_token, args.delay_token), creds)
     except robot.RobotError as e:

@@ -9,7 +9,7 @@ import sys
 import threading
 
 from swarm.net.acl import access_control
-from swarm.net.commands import check_run_id, credentials, endpoints
+from swarm.net.commands import check_run_id, credentials_for, endpoints
 from swarm.net.transport import ConnectError, open_session
 from swarm.planners.config import OptionError
 
@@ -22,7 +22,7 @@ def run(args: argparse.Namespace) -> int:
     run_id = args.run if args.run == "*" else check_run_id(args.run)
     if not 1 <= args.robots <= 100_000:
         raise OptionError(f"--robots must be 1..100000, got {args.robots}")
-    creds = credentials(args.credentials, "router", listen + connect)
+    creds = credentials_for(args.credentials, "router", listen + connect)
     if creds is None:
         raise OptionError("swarm router needs tls/ endpoints and --credentials DIR")
     stop = threading.Event()

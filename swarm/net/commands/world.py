@@ -6,7 +6,7 @@ import argparse
 import json
 
 from swarm.net import world as process
-from swarm.net.commands import check_run_id, credentials, endpoints
+from swarm.net.commands import check_run_id, credentials_for, endpoints
 from swarm.net.run_info import config_of, scenario_of
 from swarm.planners.config import OptionError
 from world.maps import MapError
@@ -25,4 +25,4 @@ def run(args: argparse.Namespace) -> int:
         raise OptionError("--meta: nonce must be hex") from None
     return process.main(endpoints(args.connect, "--connect"), check_run_id(args.run), scenario, meta["algorithm"],
                         config, args.deadline, args.join_timeout, args.snapshot, args.resume,
-                        credentials(args.credentials, "world", args.connect), nonce)
+                        credentials_for(args.credentials, "world", args.connect), nonce)

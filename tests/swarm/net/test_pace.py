@@ -22,7 +22,7 @@ SHAPE = (4, 4)
 
 
 def test_the_move_wait_follows_the_pace_within_bounds() -> None:
-    world = W.WorldProcess(SimpleNamespace(run="test", limits=None), build_scenario(
+    world = W.WorldProcess(SimpleNamespace(run="test", limits=None, nonce=None, signer=None), build_scenario(
         "random:12x10:seed=3", robots=3, steps=5, seed=1), "random", PlannerConfig(), deadline_s=1.0,
         start_timeout_s=60.0)
     assert world.move_wait_s() == W.START_DEADLINES * 1.0 + 3 * W.CAP_PER_ROBOT_S  # start-up: more room, bounded

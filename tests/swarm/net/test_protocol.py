@@ -35,7 +35,7 @@ def test_every_message_roundtrips():
                        P.pack_float_grid(q), P.pack_bool_grid(searched), {"frontier_goals": [[1, 2]]})
     cases = [
         (obs(), "robot1", P.key_obs(RUN, 1)),
-        (token, "robot1", P.key_token(RUN, 2)),
+        (token, "robot1", P.key_token(RUN, 1, 2)),
         (P.MoveMsg(1, 3, (4, 4), [(4, 4), (5, 5)], {"decide": 0.2}), "robot1", P.key_move(RUN, 1)),
         (P.MoveMsg(1, 3, (4, 4), [], {}, around=[2, 0], kept=[2]), "robot1", P.key_move(RUN, 1)),
         (obs(robot=2, cell=(5, 5)), "world", P.key_obs_served(RUN, 2)),
@@ -54,7 +54,7 @@ def test_every_message_roundtrips():
         for secret in (None, SECRET):
             env = roundtrip(msg, sender, key, secret)
             assert env.msg == msg and env.sender == sender and env.run == RUN
-    got = roundtrip(token, "robot1", P.key_token(RUN, 2)).msg
+    got = roundtrip(token, "robot1", P.key_token(RUN, 1, 2)).msg
     assert np.array_equal(P.unpack_float_grid(got.vbin_q, (10, 12), -0.5, 0.4), q)  # bit-exact
     assert np.array_equal(P.unpack_bool_grid(got.vbin_searched, (10, 12)), searched)
 
@@ -180,6 +180,43 @@ def test_chain_replies_are_checked():
     assert P.owner_of_key(RUN, P.key_held_served(RUN, 3)) == "robot3"
 
 
+def test_tokens_go_on_their_senders_keys():
+    """The router's ACL can pin a key its sender owns: a token robot 1 hands robot 2 is on robot 1's keys."""
+    token = P.TokenMsg(3, 2, [1, 2, 0], [], [])
+    assert P.owner_of_key(RUN, P.key_token(RUN, 1, 2)) == "robot1"
+    assert P.decode(P.Encoder(RUN, "robot1").encode(token), RUN, P.key_token(RUN, 1, 2), LIM).msg == token
+    with pytest.raises(P.ProtocolError, match="owned by robot1"):
+        P.decode(P.Encoder(RUN, "robot3").encode(token), RUN, P.key_token(RUN, 1, 2), LIM)
+    assert P.owner_of_key(RUN, P.key_token_legacy(RUN, 2)) == "*robot"  # recordings made before still read
+
+
+def test_a_message_is_taken_once_and_in_order_per_key():
+    fresh, enc = P.Freshness(), P.Encoder(RUN, "robot1", incarnation=5)
+    first, second = (P.decode(enc.encode(P.SenseRequest(1, k)), RUN, None) for k in (1, 2))
+    fresh.check("k", first)
+    fresh.check("k", second)
+    for again in (first, second):  # played back, or twice
+        with pytest.raises(P.ProtocolError, match="not newer"):
+            fresh.check("k", again)
+    fresh.check("another key", first)
+    restarted = P.decode(P.Encoder(RUN, "robot1", incarnation=6).encode(P.SenseRequest(1, 3)), RUN, None)
+    assert restarted.seq == 0
+    fresh.check("k", restarted)  # a restarted sender counts from 0 again, in a newer incarnation
+    with pytest.raises(P.ProtocolError):
+        fresh.check("k", second)  # and its old incarnation is over
+
+
+def test_a_nonce_tells_runs_with_one_id_apart():
+    payload = P.Encoder(RUN, "world", nonce=b"run-one!").encode(P.DoneMsg({"steps": 3}))
+    assert P.decode(payload, RUN, P.key_done(RUN), nonce=b"run-one!").msg == P.DoneMsg({"steps": 3})
+    for other in (b"run-two!", b""):
+        with pytest.raises(P.ProtocolError, match="another run"):
+            P.decode(payload, RUN, P.key_done(RUN), nonce=other)
+    unstamped = P.Encoder(RUN, "world").encode(P.DoneMsg({"steps": 3}))
+    with pytest.raises(P.ProtocolError, match="another run"):
+        P.decode(unstamped, RUN, P.key_done(RUN), nonce=b"run-one!")
+
+
 def test_served_replies_belong_to_the_world():
     payload = P.Encoder(RUN, "robot1").encode(obs(robot=1))
     with pytest.raises(P.ProtocolError, match="owned by world"):
@@ -262,7 +299,7 @@ KINDS = {  # name -> (strategy of valid messages, sender, key)
     "sense?": (st.builds(P.SenseRequest, robots, steps), "robot1", None),
     "obs": (observations(st.just(1)), "robot1", P.key_obs(RUN, 1)),
     "served obs": (observations(), "world", P.key_obs_served(RUN, 2)),
-    "token": (tokens(), "robot3", P.key_token(RUN, 0)),
+    "token": (tokens(), "robot3", P.key_token(RUN, 3, 0)),
     "move": (moves(st.just(1)), "robot1", P.key_move(RUN, 1)),
     "step": (st.builds(P.StepMsg, steps, exactly(N, cells), exactly(N, st.booleans()), finite, st.booleans(),
                        st.lists(st.tuples(robots, text), max_size=3)), "world", P.key_step(RUN)),

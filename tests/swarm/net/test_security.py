@@ -3,7 +3,8 @@
 The attackers live in this test's process: an outsider without a certificate, and an insider
 holding robot 3's certificate (the run keeps its credentials with --keep-credentials, so the test
 can take them) who knows the run's nonce and tries to speak for robot 1 and the world, to end the
-run with a forged result, and to hold robot 1's liveliness token. A second run under the same run
+run with a forged result, to hold robot 1's liveliness token, and to answer the world's config
+queries. A second run under the same run
 id and CA gets the first run's recorded messages played back by a holder of a legitimate
 certificate. Nothing of it may reach a robot, the world or the recording.
 """
@@ -11,6 +12,9 @@ certificate. Nothing of it may reach a robot, the world or the recording.
 from __future__ import annotations
 
 import json
+import os
+import stat
+import tempfile
 import threading
 import time
 from pathlib import Path
@@ -21,6 +25,7 @@ import pytest
 from swarm.net import protocol as P
 from swarm.net.credentials import Authority, Credentials
 from swarm.net.transport import ConnectError, free_port, open_session
+from tests.conftest import processes_with
 from tools.recording import RunIndex, read_recording
 
 SCENARIO = ("--map", "random:20x20:seed=4", "--robots", "4", "--steps", "150", "--seed", "2")
@@ -47,6 +52,25 @@ def finish(p, out: Path, timeout: float = 90.0) -> tuple[int, str, dict | None]:
     return p.returncode, stderr, json.loads(out.read_text()) if out.exists() else None
 
 
+def key_bodies(creds: Path) -> list[bytes]:
+    """The base64 lines of every private key in ``creds``: what must appear nowhere else."""
+    return [line for f in creds.glob("*.key") for line in f.read_bytes().splitlines() if b"PRIVATE" not in line]
+
+
+def exposed(needle: str, creds: Path) -> list[str]:
+    """Command lines and environments of the run's processes that carry key material."""
+    bodies, found = key_bodies(creds), []
+    for pid in processes_with(needle):
+        for what in ("cmdline", "environ"):
+            try:
+                data = Path(f"/proc/{pid}/{what}").read_bytes()
+            except OSError:
+                continue
+            if b"PRIVATE KEY" in data or any(b in data for b in bodies):
+                found.append(f"{pid} {what}")
+    return found
+
+
 def forged(run: str, sender: str, kind: str, body: dict, nonce: bytes, seq: int) -> bytes:
     return msgpack.packb({"v": P.SCHEMA_VERSION, "kind": kind, "run": run, "sender": sender, "seq": seq,
                           "t": time.time_ns(), "body": body, "n": nonce, "i": time.time_ns()}, use_bin_type=True)
@@ -70,6 +94,11 @@ class Insider:
         run, n = self.run, self.robots
         tokens = [self.session.liveliness().declare_token(P.key_alive(run, "robot1")),
                   self.session.liveliness().declare_token(P.key_alive(run, "world"))]
+        fake = forged(run, "world", "config", {"map_source": "random:20x20:seed=99", "height": 20, "width": 20,
+                                               "robots": n, "steps": 3, "seed": 7, "algorithm": "random",
+                                               "starts": [[0, i] for i in range(n)], "params": {}}, b"", 0)
+        # answering the robots' questions to the world with a configuration of its own
+        tokens.append(self.session.declare_queryable(P.key_config(run), lambda q: q.reply(q.key_expr, fake)))
         seq, step = 0, 0
         while not self.stop.is_set():
             if not self.nonce:
@@ -103,6 +132,8 @@ def test_outsiders_and_an_insider_change_nothing(swarm_runner, tmp_path):
     attack = threading.Thread(target=insider.attack, daemon=True)
     attack.start()
     try:
+        wait_until(lambda: len(processes_with(swarm_runner.run_id)) >= 7, 30, "the run's processes")
+        assert exposed(swarm_runner.run_id, creds) == []  # the keys are in files of a 0700 directory only
         # outsiders, while the run goes: plain TCP, a certificate of another CA
         with pytest.raises(ConnectError):
             open_session("client", connect=[endpoint.replace("tls/", "tcp/")], connect_timeout_ms=500)
@@ -130,10 +161,13 @@ def test_outsiders_and_an_insider_change_nothing(swarm_runner, tmp_path):
     alive = [(key, up) for _, key, up in index.liveliness if key.endswith(("/robot1", "/world"))]
     assert sum(up for _, up in alive) <= 2 + 1  # robot 1's and the world's own tokens (a PUT may come twice)
 
-    # no key material in any file the run wrote but the kept credentials, nor on a command line
+    # no key material in any file the run wrote but the kept credentials
     for f in [mcap, out]:
-        assert b"PRIVATE KEY" not in f.read_bytes()
-    assert b"PRIVATE KEY" not in json.dumps(dict(rec.meta)).encode()
+        data = f.read_bytes()
+        assert b"PRIVATE KEY" not in data and not any(b in data for b in key_bodies(creds))
+    assert stat.S_IMODE(os.stat(creds).st_mode) == 0o700
+    assert all(stat.S_IMODE(os.stat(k).st_mode) == 0o600 for k in creds.glob("*.key"))
+    assert not list(Path(tempfile.gettempdir()).glob(f"binswarm-{swarm_runner.run_id}-*"))  # the run's own, removed
 
 
 def test_a_run_refuses_another_runs_messages_under_the_same_id(swarm_runner, tmp_path):
@@ -144,6 +178,8 @@ def test_a_run_refuses_another_runs_messages_under_the_same_id(swarm_runner, tmp
     first = tmp_path / "first.mcap"
     code, _, err, doc1 = swarm_runner.launch(*SCENARIO, "--credentials", str(ca_dir), "--record", str(first))
     assert code == 0, err[-2000:]
+    # the credentials it issued lived in its private temporary directory, gone with it
+    assert not list(Path(tempfile.gettempdir()).glob(f"binswarm-{swarm_runner.run_id}-*"))
     recorded = [(r.topic, r.data) for r in read_recording(first).records
                 if r.kind == "sample" and "/robot/1/" in r.topic]
     assert len(recorded) > 40

@@ -6,6 +6,7 @@ import time
 import pytest
 
 from swarm.planners import ALGORITHMS, planner_class
+from swarm.cli import main
 from swarm.net.transport import free_port
 from tests.conftest import processes_with, wait_gone
 
@@ -42,17 +43,25 @@ def test_default_scenario_launch_equals_sim(swarm_runner):
     assert doc == swarm_runner.sim()
 
 
-def test_external_robots_join_over_tcp(swarm_runner):
+@pytest.mark.parametrize("security", ["secured", "insecure"])
+def test_external_robots_join(swarm_runner, security):
+    """Robots started by hand join a launch: with certificates of the CA `swarm credentials` made
+    (the robots' credentials only reach them as files), or over plain TCP with --insecure."""
     port = free_port()
-    ep = f"tcp/127.0.0.1:{port}"
     args = ["--map", "random:20x20:seed=8", "--robots", "3", "--steps", "15", "--seed", "2"]
     out = swarm_runner.tmp / "ext.json"
-    import os
-
-    env = {**os.environ, "BINSWARM_SECRET": "00112233445566778899aabbccddeeff"}  # shared out of band
-    sup = swarm_runner.start("launch", "--run", swarm_runner.run_id, "--quiet", "--listen", ep,
-                             "--external-robots", "--json", str(out), "--deadline", "5", *args, env=env)
-    robots = [swarm_runner.start("robot", "--connect", ep, "--run", swarm_runner.run_id, "--id", str(k), env=env)
+    if security == "secured":
+        ca = swarm_runner.tmp / "ca"
+        assert main(["credentials", "init", str(ca)]) == 0
+        for k in range(3):
+            assert main(["credentials", "issue", str(ca), "--role", f"robot{k}"]) == 0
+        ep, extra = f"tls/127.0.0.1:{port}", ["--credentials", str(ca)]
+    else:
+        ep, extra = f"tcp/127.0.0.1:{port}", []
+    sup = swarm_runner.start("launch", "--run", swarm_runner.run_id, "--quiet", "--listen", ep, "--external-robots",
+                             "--json", str(out), "--deadline", "5", *args, *extra,
+                             *(["--insecure"] if security == "insecure" else []))
+    robots = [swarm_runner.start("robot", "--connect", ep, "--run", swarm_runner.run_id, "--id", str(k), *extra)
               for k in range(3)]
     stdout, stderr = sup.communicate(timeout=60)
     assert sup.returncode == 0, stderr[-2000:]
@@ -85,8 +94,36 @@ def test_sigterm_stops_everything_quickly(swarm_runner):
 def test_launch_bad_input_is_one_line(swarm_runner):
     code, _, err, _ = swarm_runner.launch("--robots", "0")
     assert code == 2 and len(err.strip().splitlines()) == 1
-    code, _, err, _ = swarm_runner.launch("--external-robots")
-    assert code == 2 and "--listen" in err
+    ca = swarm_runner.tmp / "ca"
+    assert main(["credentials", "init", str(ca)]) == 0
+    for argv, why in [(["--external-robots"], "--credentials DIR"),
+                      (["--external-robots", "--insecure"], "--listen tcp/IP:PORT"),
+                      (["--listen", "tcp/127.0.0.1:1"], "a secured run listens on tls/IP:PORT"),
+                      (["--listen", "tls/127.0.0.1:1", "--insecure"], "an insecure run listens on tcp/IP:PORT"),
+                      (["--insecure", "--credentials", str(ca)], "--insecure runs without credentials"),
+                      (["--credentials", str(swarm_runner.tmp / "none")], "no CA certificate"),
+                      (["--keep-credentials", str(ca / "ca.pem")], "not a directory")]:
+        code, _, err, _ = swarm_runner.launch(*argv)
+        assert code == 2 and why in err and len(err.strip().splitlines()) == 1, (argv, err)
+
+
+def test_credentials_mistakes_are_one_line(tmp_path, capsys):
+    ca = tmp_path / "ca"
+    assert main(["credentials", "init", str(ca)]) == 0
+    for argv, why in [(["credentials", "init", str(ca)], "already holds a CA"),
+                      (["credentials", "issue", str(ca), "--role", "pilot"], "role 'pilot'"),
+                      (["credentials", "issue", str(tmp_path / "none"), "--role", "robot1"], "no CA certificate"),
+                      (["robot", "--connect", "tls/127.0.0.1:1", "--run", "r", "--id", "1"], "need --credentials"),
+                      (["robot", "--connect", "tcp/127.0.0.1:1", "--run", "r", "--id", "1", "--credentials", str(ca)],
+                       "--credentials is for tls/"),
+                      (["robot", "--connect", "tls/127.0.0.1:1", "--run", "r", "--id", "1", "--credentials", str(ca)],
+                       "no certificate for robot1")]:
+        capsys.readouterr()
+        assert main(argv) == 2, argv
+        err = capsys.readouterr().err
+        assert why in err and len(err.strip().splitlines()) == 1, (argv, err)
+    assert main(["credentials", "issue", str(ca), "--role", "robot1", "--out", str(tmp_path / "r1")]) == 0
+    assert sorted(p.name for p in (tmp_path / "r1").iterdir()) == ["ca.pem", "robot1.key", "robot1.pem"]
 
 
 def test_the_default_deadline_is_the_planners():

@@ -12,6 +12,8 @@ class Published:
 
     run = "test"
     limits = None
+    nonce = None
+    signer = None
 
     def __init__(self) -> None:
         self.sent: list[tuple[str, object]] = []

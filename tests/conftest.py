@@ -119,7 +119,7 @@ def resigned(recording: Path, env: dict) -> bytes:
     from swarm.net.credentials import Credentials
 
     env = {k: v for k, v in env.items() if k not in ("sig", "mac")}
-    return P.pack_envelope(env, Credentials.of(recording.parent / "creds", env["sender"]).signing_key())
+    return P.pack_envelope(env, Credentials.of(recording.parent / "creds", env["sender"]).signer())
 
 
 @pytest.fixture(scope="session")

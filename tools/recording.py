@@ -280,7 +280,7 @@ class Provenance:
 
     nonce: bytes | None = None
     secret: bytes | None = None
-    keys: dict[str, Any] | None = None  # sender -> Ed25519 public key; None: signatures not required
+    keys: dict[str, Any] | None = None  # sender -> its EnvelopeVerifier; None: signatures not required
     refused: dict[str, str] = field(default_factory=dict)  # role -> why its certificate was not taken
 
     @classmethod
@@ -289,7 +289,7 @@ class Provenance:
         secret = bytes.fromhex(meta["secret"]) if meta.get("secret") else None
         if not meta.get("certificates"):
             return cls(nonce, secret)
-        from swarm.net.credentials import Authority, CredentialError, load_cert
+        from swarm.net.credentials import Authority, CredentialError, load_cert, verifier
 
         pems = json.loads(meta["certificates"])
         keys, refused = {}, {}
@@ -301,7 +301,7 @@ class Provenance:
             try:
                 cert = load_cert(pem.encode(), f"certificate of {role}")
                 ca.check(cert, role)
-                keys[role] = cert.public_key()
+                keys[role] = verifier(cert)
             except CredentialError as e:
                 refused[role] = str(e)
         return cls(nonce, secret, keys, refused)

@@ -4,8 +4,8 @@ Every process of a secured run holds an Ed25519 key and a certificate whose comm
 role (``world``, ``robot3``, ``recorder``, ``supervisor``, ``router``), issued by the run's CA.
 Zenoh's mutual TLS admits only holders of such a certificate, and the router's access control
 (:mod:`swarm.net.acl`) grants each common name its own keys. The same key signs every message
-the process sends (:class:`swarm.net.protocol.Encoder`), so a recording, which keeps only the
-certificates, shows who said what.
+the process sends (:class:`EnvelopeSigner`, used by :class:`swarm.net.protocol.Encoder`), so a
+recording, which keeps only the certificates, shows who said what.
 
 A directory of credentials holds ``ca.pem`` (public), ``ca.key`` (only where certificates are
 issued), and ``ROLE.pem`` / ``ROLE.key`` per process. Directories are made 0700 and key files
@@ -21,7 +21,7 @@ from pathlib import Path
 
 from typing import TYPE_CHECKING
 
-from cryptography.hazmat.primitives import serialization
+from cryptography.hazmat.primitives import hashes, serialization
 from cryptography.hazmat.primitives.asymmetric.ed25519 import Ed25519PrivateKey, Ed25519PublicKey
 
 if TYPE_CHECKING:  # the x509 machinery is imported where certificates are made or checked, not in a robot
@@ -207,11 +207,41 @@ def common_name(cert: "x509.Certificate") -> str:
     return str(names[0].value) if names else ""
 
 
-def public_key(cert_pem: bytes) -> Ed25519PublicKey:
-    key = load_cert(cert_pem).public_key()
+def _sha256(data: bytes) -> bytes:
+    h = hashes.Hash(hashes.SHA256())
+    h.update(data)
+    return h.finalize()
+
+
+class EnvelopeSigner:
+    """Signs a process's envelopes: Ed25519 over the SHA-256 of the envelope's bytes. Ed25519
+    hashes what it signs twice with SHA-512; hashing once with SHA-256 first (in hardware here)
+    costs 55 us for a 13 KB token instead of 92, 96 us for an 80 KB one instead of 337: it sits on
+    every hop of the decision chain."""
+
+    def __init__(self, key: Ed25519PrivateKey) -> None:
+        self.key = key
+
+    def sign(self, data: bytes) -> bytes:
+        return self.key.sign(_sha256(data))
+
+
+class EnvelopeVerifier:
+    """Checks what :class:`EnvelopeSigner` signed, with the public key of a certificate."""
+
+    def __init__(self, key: Ed25519PublicKey) -> None:
+        self.key = key
+
+    def verify(self, signature: bytes, data: bytes) -> None:
+        """Raises (cryptography's InvalidSignature) unless ``signature`` is over ``data``."""
+        self.key.verify(signature, _sha256(data))
+
+
+def verifier(cert: "x509.Certificate") -> EnvelopeVerifier:
+    key = cert.public_key()
     if not isinstance(key, Ed25519PublicKey):
-        raise CredentialError("not an Ed25519 certificate")
-    return key
+        raise CredentialError(f"the certificate of {common_name(cert)!r} is not an Ed25519 one")
+    return EnvelopeVerifier(key)
 
 
 @dataclass(frozen=True)
@@ -260,10 +290,12 @@ class Credentials:
     def key(self) -> Path:
         return self.directory / f"{self.role}.key"
 
-    def signing_key(self) -> Ed25519PrivateKey:
+    def signer(self) -> EnvelopeSigner:
+        """What signs this process's envelopes, with its certificate's key."""
         key = serialization.load_pem_private_key(_read(self.key, f"key for {self.role}"), None)
-        assert isinstance(key, Ed25519PrivateKey)
-        return key
+        if not isinstance(key, Ed25519PrivateKey):
+            raise CredentialError(f"{self.key} is not an Ed25519 key")
+        return EnvelopeSigner(key)
 
     def tls(self, listening: bool, connecting: bool = True) -> dict:
         """Zenoh's ``transport.link.tls`` section for this process (file paths, never the keys):

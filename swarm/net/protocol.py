@@ -24,7 +24,7 @@ On top of that every envelope of a secured run carries
   is refused, even one put by a legitimate holder of the same CA's certificate;
 - ``"i"``, the sender's incarnation (its start time, ns): with ``seq``, receivers refuse a
   message on a key that is not newer than the last one from that sender (:class:`Freshness`);
-- ``"sig"``, Ed25519 over msgpack(envelope without sig) with the sender's certificate key, so
+- ``"sig"``, Ed25519 over SHA-256(msgpack(envelope without sig)) with the sender's certificate key, so
   a recording, which keeps only the certificates, proves who said what (:func:`verify_signature`).
 
 Recordings made before that were signed with a run-wide HMAC secret (``"mac"``); ``decode(...,
@@ -574,7 +574,7 @@ NONCE_BYTES = 8
 
 
 class Signer(Protocol):
-    """What signs a sender's envelopes: an Ed25519 private key (cryptography's), or a stand-in."""
+    """What signs a sender's envelopes (swarm.net.credentials.EnvelopeSigner)."""
 
     def sign(self, data: bytes) -> bytes: ...
 
@@ -666,7 +666,8 @@ def signature_of(payload: bytes) -> tuple[bytes, bytes] | None:
 
 
 def verify_signature(payload: bytes, key: Any) -> bool:
-    """Whether ``payload`` carries a valid signature by ``key`` (an Ed25519 public key)."""
+    """Whether ``payload`` carries a valid signature by ``key`` (what checks a signer's
+    signatures: swarm.net.credentials.EnvelopeVerifier)."""
     signed = signature_of(payload)
     if signed is None:
         return False

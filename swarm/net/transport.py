@@ -167,7 +167,7 @@ def join(connect: list[str], run: str, role: str, creds: Credentials | None = No
     (a secured run), plain TCP without (an --insecure one). ConnectError if it cannot join
     within ``timeout_s``."""
     session = open_session("client", connect=connect, creds=creds, connect_timeout_ms=int(1000 * timeout_s))
-    return Bus(session, run, role, limits, signer=creds.signing_key() if creds is not None else None, nonce=nonce)
+    return Bus(session, run, role, limits, signer=creds.signer() if creds is not None else None, nonce=nonce)
 
 
 @dataclass

@@ -203,7 +203,7 @@ def test_invalid_records_are_counted(recorded_run, tmp_path):
     rec = read_recording(path)
     move = next(r for r in rec.records if r.topic == P.key_move(rec.run, 0))
     first = envelope(move)
-    enc = P.Encoder(rec.run, "robot0", signer=Credentials.of(path.parent / "creds", "robot0").signing_key(),
+    enc = P.Encoder(rec.run, "robot0", signer=Credentials.of(path.parent / "creds", "robot0").signer(),
                     nonce=first["n"], incarnation=first["i"])
     enc.seq = 10_000
     # fails validation (off the map), but it is robot0's envelope (signed with its key)

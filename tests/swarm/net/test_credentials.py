@@ -9,7 +9,7 @@ import zenoh
 
 from swarm.net import protocol as P
 from swarm.net.acl import access_control
-from swarm.net.credentials import Authority, CredentialError, Credentials, common_name, load_cert, public_key
+from swarm.net.credentials import Authority, CredentialError, Credentials, common_name, load_cert, verifier
 from swarm.net.transport import ConnectError, free_port, open_session
 
 
@@ -65,12 +65,12 @@ def test_wrong_credentials_are_one_line(ca_dir, tmp_path):
 
 def test_a_signature_is_its_senders(ca_dir):
     creds = Credentials.of(ca_dir, "robot1")
-    enc = P.Encoder("r", "robot1", signer=creds.signing_key(), nonce=b"12345678", incarnation=7)
+    enc = P.Encoder("r", "robot1", signer=creds.signer(), nonce=b"12345678", incarnation=7)
     payload = enc.encode(P.SenseRequest(1, 2))
-    assert P.verify_signature(payload, public_key((ca_dir / "robot1.pem").read_bytes()))
-    assert not P.verify_signature(payload, public_key((ca_dir / "robot3.pem").read_bytes()))
+    assert P.verify_signature(payload, verifier(load_cert((ca_dir / "robot1.pem").read_bytes())))
+    assert not P.verify_signature(payload, verifier(load_cert((ca_dir / "robot3.pem").read_bytes())))
     tampered = payload.replace(P.Encoder("r", "robot1").encode(P.SenseRequest(1, 2))[-3:], b"\x01\x02\x03")
-    assert not P.verify_signature(tampered, public_key((ca_dir / "robot1.pem").read_bytes()))
+    assert not P.verify_signature(tampered, verifier(load_cert((ca_dir / "robot1.pem").read_bytes())))
     env = P.decode(payload, "r", None, nonce=b"12345678")  # a signed envelope is still a valid one
     assert (env.sender, env.incarnation, env.msg) == ("robot1", 7, P.SenseRequest(1, 2))
     with pytest.raises(P.ProtocolError, match="another run"):

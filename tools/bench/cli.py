@@ -105,6 +105,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     option(w, "--swarm-security", modes=(SWARM,), default="both", choices=("both", "on", "off"),
            help="both (default): every size secured (mutual TLS, access control, signed messages, as `swarm launch`) "
                 "and --insecure, with the difference; on / off: one of them")
+    option(w, "--swarm-pairs", modes=(SWARM,), type=int, default=1, metavar="N",
+           help="with --swarm-security both: N alternating secured / --insecure pairs per size (default 1; one pair "
+                "differs by as much as two runs of one mode: take a few)")
     option(w, "--swarm-map", modes=(SWARM, FAULTS), default=o.DEFAULT_SWARM_MAP, metavar="MAP",
            help=f"map (default {o.DEFAULT_SWARM_MAP})")
     option(w, "--fault-steps", modes=(FAULTS,), type=int, default=o.DEFAULT_FAULT_STEPS, metavar="K",

@@ -18,7 +18,8 @@ messages a robot receives per step when the robots report them (``rx_bytes``/``r
 step timing; "—" otherwise). A size whose run fails is a row with its one-line reason; the next
 size still runs. Security (``--swarm-security``): every size runs secured, as `swarm launch` does
 by default (mutual TLS, the router's access control, signed messages), and by default once more
-``--insecure`` right after, so that the row shows what security costs. The swarm and the
+``--insecure`` right after (``--swarm-pairs N``: N alternating pairs, the medians of each mode's
+median steps), so that the row shows what security costs. The swarm and the
 in-process run get the same configuration (``--chains`` included); with ``--chains local`` the files go to ``<out>/<algorithm>-local/``, so that they do
 not replace the single chain's.
 """
@@ -76,7 +77,9 @@ class SwarmRow:
     failed: str | None = None  # the run's one-line reason, when it failed
     chains: str = "single"  # the decision chains of both runs (PlannerConfig.chains)
     secure: bool = True  # the row's run was secured (mTLS, ACL, signatures), as `swarm launch` is by default
-    insecure_step_ms: float | None = None  # median step of the same scenario --insecure (security "both")
+    insecure_step_ms: float | None = None  # median step of the same scenario --insecure (security "both") ...
+    secured_step_ms: float | None = None  # ... against the secured runs' (over the pairs: the median of their medians)
+    pairs: int = 0  # secured / --insecure pairs those two come from
 
 
 def in_process(scenario, algorithm: str, config: PlannerConfig | None) -> tuple[float, RunResult, list[int]]:
@@ -108,9 +111,10 @@ def median_step_ms(sup: Supervisor) -> float:
 
 def measure(robots: int, steps: int, algorithm: str, map_spec: str,
             config: PlannerConfig | None = None, record_dir: Path | None = None,
-            deadline_s: float | None = None, security: str = "on") -> SwarmRow:
+            deadline_s: float | None = None, security: str = "on", pairs: int = 1) -> SwarmRow:
     """One size: the swarm (secured unless ``security`` is "off"; with "both" also --insecure,
-    right after, for the difference), and with ``record_dir`` once more with the recorder on."""
+    right after, for the difference: ``pairs`` alternating pairs, the first secured run being the
+    row's), and with ``record_dir`` once more with the recorder on."""
     scenario = build_scenario(map_spec, robots=robots, steps=steps, seed=robots)
     config = config or PlannerConfig()
     sim_ms, ref, sim_hops = in_process(scenario, algorithm, config)
@@ -126,24 +130,38 @@ def measure(robots: int, steps: int, algorithm: str, map_spec: str,
     med = {k: float(np.median([t.get(k, 0.0) for t in timing])) if timing else NAN for k in PHASES}
     p95 = {k: float(np.percentile([t.get(k, 0.0) for t in timing], 95)) if timing else NAN for k in PHASES}
     startup = (sup.ready_at - sup.started_at) if sup.ready_at else NAN
-    recorded = insecure = None
+    recorded = None
     if record_dir is not None and failed is None:
         try:
             rec, _ = swarm_run(scenario, algorithm, str(record_dir / f"swarm-{robots}.mcap"), config, deadline_s, secure)
             recorded = median_step_ms(rec)
         except LaunchError as e:
             log.warning("swarm bench: %d robots, recorded run failed: %s", robots, e)
-    if security == "both" and failed is None:
-        try:
-            plain, _ = swarm_run(scenario, algorithm, None, config, deadline_s, secure=False)
-            insecure = median_step_ms(plain)
-        except LaunchError as e:
-            log.warning("swarm bench: %d robots, insecure run failed: %s", robots, e)
     row = SwarmRow(robots, steps, startup, med, p95, sim_ms, result is not None and result.paths == ref.paths,
                    recorded, map=map_spec, deadline_s=float(sup.deadline_s), failed=failed, chains=config.chains,
-                   secure=secure, insecure_step_ms=insecure)
+                   secure=secure)
+    if security == "both" and failed is None:
+        security_pairs(row, scenario, algorithm, config, deadline_s, pairs)
     add_costs(row, sup, timing, sim_hops)
     return row
+
+
+def security_pairs(row: SwarmRow, scenario, algorithm: str, config: PlannerConfig, deadline_s: float | None,
+                   pairs: int) -> None:
+    """``pairs`` alternating --insecure and secured runs (the row's own run is the first secured
+    one) into ``row``: the median of each mode's median steps. One pair differs by as much as two
+    runs of one mode on a shared box; the medians of several are what to read."""
+    secured, insecure = [row.median["step_ms"]], []
+    try:
+        for k in range(pairs):
+            insecure.append(median_step_ms(swarm_run(scenario, algorithm, None, config, deadline_s, secure=False)[0]))
+            if k + 1 < pairs:
+                secured.append(median_step_ms(swarm_run(scenario, algorithm, None, config, deadline_s)[0]))
+    except LaunchError as e:
+        log.warning("swarm bench: %d robots, a security pair failed: %s", row.robots, e)
+    if insecure:
+        row.secured_step_ms, row.insecure_step_ms = float(np.median(secured)), float(np.median(insecure))
+        row.pairs = len(insecure)
 
 
 def add_costs(row: SwarmRow, sup: Supervisor, timing: list[dict[str, float]],
@@ -181,14 +199,16 @@ def out_dir(out: Path, algorithm: str, config: PlannerConfig) -> Path:
 
 def run_swarm_bench(sizes: tuple[int, ...], steps: int, algorithm: str, out: Path,
                     map_spec: str = DEFAULT_SWARM_MAP, config: PlannerConfig | None = None,
-                    record: bool = False, deadline_s: float | None = None, security: str = "on") -> list[SwarmRow]:
+                    record: bool = False, deadline_s: float | None = None, security: str = "on",
+                    pairs: int = 1) -> list[SwarmRow]:
     """One real swarm per size against the in-process step; with ``record`` every size runs a
     second time with the recorder on (files in ``out``). The files are rewritten after each size."""
     rows = []
     out.mkdir(parents=True, exist_ok=True)
     for n in sizes:
         log.info("swarm bench: %d robots", n)
-        rows.append(measure(n, steps, algorithm, map_spec, config, out if record else None, deadline_s, security))
+        rows.append(measure(n, steps, algorithm, map_spec, config, out if record else None, deadline_s, security,
+                            pairs))
         print(format_row(rows[-1]), flush=True)
         write(rows, out, algorithm, map_spec, (config or PlannerConfig()).chains)
     return rows
@@ -231,8 +251,9 @@ def recorded_text(r: SwarmRow) -> str:
 
 
 def security_text(r: SwarmRow) -> str:
-    """The insecure run's median step, and what security adds to it."""
-    return _beside(r.insecure_step_ms, r.median["step_ms"], reverse=True)
+    """The insecure runs' median step, and what security adds to it (over ``r.pairs`` pairs)."""
+    text = _beside(r.insecure_step_ms, r.secured_step_ms or NAN, reverse=True)
+    return text if r.pairs <= 1 else f"{text}, {r.pairs} pairs"
 
 
 def _beside(other: float | None, step: float, reverse: bool = False) -> str:
@@ -255,7 +276,8 @@ def write(rows: list[SwarmRow], out: Path, algorithm: str, map_spec: str, chains
                     "map", "deadline_s", "cpu_ms_per_step", *[f"cpu_{g}_ms_per_step" for g in CPU_GROUPS],
                     "wall_ms_per_step",
                     "cpu_total_s", *[f"{k}_per_robot_step" for k in RX_KEYS], "rss_max_mb", "rss_median_mb",
-                    "chain_hops", "chain_ms_per_hop", "failed", "chains", "secure", "insecure_step_median_ms"])
+                    "chain_hops", "chain_ms_per_hop", "failed", "chains", "secure", "insecure_step_median_ms",
+                    "secured_step_median_ms", "security_pairs"])
         for r in rows:
             split = r.cpu_split_ms or {}
             w.writerow([r.robots, r.steps, f"{r.startup_s:.3f}", *[f"{r.median[k]:.3f}" for k in PHASES],
@@ -267,7 +289,7 @@ def write(rows: list[SwarmRow], out: Path, algorithm: str, map_spec: str, chains
                         _num(r.cpu_total_s), *[_num((r.rx or {}).get(k), ".1f") for k in RX_KEYS],
                         _num(r.rss_max_mb, ".1f"), _num(r.rss_median_mb, ".1f"), _num(r.hops, "g"),
                         _num(r.chain_ms_per_hop), r.failed or "", r.chains, r.secure,
-                        "" if r.insecure_step_ms is None else f"{r.insecure_step_ms:.3f}"])
+                        _num(r.insecure_step_ms), _num(r.secured_step_ms), r.pairs])
     (out / "swarm.json").write_text(json.dumps({"algorithm": algorithm, "map": map_spec, "chains": chains,
                                                 "rows": [_jsonable(r.__dict__) for r in rows]}, indent=1))
     (out / "swarm.md").write_text(markdown(rows, algorithm, map_spec, chains))
@@ -313,6 +335,8 @@ def run(args: argparse.Namespace) -> int:
     sizes = int_list(args.swarm_robots, "--swarm-robots")
     if any(n < 1 for n in sizes) or args.swarm_steps < 1:
         raise BenchError("--swarm-robots must be >= 1 and --swarm-steps >= 1")
+    if args.swarm_pairs < 1:
+        raise BenchError(f"--swarm-pairs must be >= 1, got {args.swarm_pairs}")
     if args.swarm_deadline is not None and not args.swarm_deadline > 0:
         raise BenchError(f"--swarm-deadline must be > 0, got {args.swarm_deadline}")
     algorithms = resolve_algorithms(args.algorithms, ["proposed"])
@@ -328,7 +352,7 @@ def run(args: argparse.Namespace) -> int:
         print(HEADER)
         run_swarm_bench(tuple(sizes), args.swarm_steps, algorithm, out_dir(Path(args.out), algorithm, config),
                         map_spec=args.swarm_map, config=config, record=args.swarm_record,
-                        deadline_s=args.swarm_deadline, security=args.swarm_security)
+                        deadline_s=args.swarm_deadline, security=args.swarm_security, pairs=args.swarm_pairs)
     where = "<algorithm>" + (f"-{config.chains}" if local else "")
     print(f"wrote {Path(args.out)}/{where}/swarm.csv, swarm.json, swarm.md; {time.perf_counter() - t0:.1f} s")
     return 0

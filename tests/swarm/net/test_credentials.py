@@ -3,6 +3,7 @@
 import json
 import os
 import stat
+import time
 
 import pytest
 import zenoh
@@ -116,3 +117,33 @@ def test_no_router_is_told_apart(ca_dir):
     ep = f"tls/127.0.0.1:{free_port()}"
     with pytest.raises(ConnectError, match="no router answers there"):
         open_session("client", connect=[ep], creds=Credentials.of(ca_dir, "robot1"), connect_timeout_ms=500)
+
+
+def test_the_acl_holds_each_role_to_its_own_keys(router, ca_dir):
+    """Through the run's router: what robot 3's certificate may not put or declare reaches nobody;
+    what it may, reaches an observer at once."""
+    Authority.load(ca_dir).issue("rogue").write(ca_dir)
+    run = "r"
+    observer = open_session("client", connect=[router], creds=Credentials.of(ca_dir, "rogue"))
+    insider = open_session("client", connect=[router], creds=Credentials.of(ca_dir, "robot3"))
+    seen: list[str] = []
+    alive: list[str] = []
+    observer.declare_subscriber(P.key_all(run), lambda s: seen.append(str(s.key_expr)))
+    observer.liveliness().declare_subscriber(P.key_alive_all(run), lambda s: alive.append(str(s.key_expr)),
+                                             history=True)
+    time.sleep(0.5)
+    denied = [P.key_move(run, 1), P.key_token(run, 1, 2), P.key_step(run), P.key_done(run), P.key_config(run)]
+    for key in denied:
+        insider.put(key, b"forged")
+    tokens = [insider.liveliness().declare_token(P.key_alive(run, role)) for role in ("robot1", "world")]
+    insider.put(P.key_move(run, 3), b"its own")
+    own = insider.liveliness().declare_token(P.key_alive(run, "robot3"))
+    deadline = time.monotonic() + 3
+    while (P.key_move(run, 3) not in seen or P.key_alive(run, "robot3") not in alive) and time.monotonic() < deadline:
+        time.sleep(0.05)
+    time.sleep(0.3)
+    assert seen == [P.key_move(run, 3)] and alive == [P.key_alive(run, "robot3")]
+    for t in (*tokens, own):
+        t.undeclare()
+    insider.close()
+    observer.close()

@@ -158,8 +158,6 @@ def test_outsiders_and_an_insider_change_nothing(swarm_runner, tmp_path):
     assert sum(t.invalid for t in index.topics.values()) == 0 and not index.unattributed
     assert rec.provenance.signed and not rec.provenance.refused
     assert {"world", "recorder", "robot0", "robot1", "robot2", "robot3"} <= set(rec.provenance.keys)
-    alive = [(key, up) for _, key, up in index.liveliness if key.endswith(("/robot1", "/world"))]
-    assert sum(up for _, up in alive) <= 2 + 1  # robot 1's and the world's own tokens (a PUT may come twice)
 
     # no key material in any file the run wrote but the kept credentials
     for f in [mcap, out]:

@@ -31,6 +31,24 @@ def test_swarm_bench_measures_a_real_swarm(tmp_path, capsys):
     assert "| 2 |" in md and "| 3 |" in md and "CPU per step" in md and "robot peak RSS" in md
     doc = json.loads((tmp_path / "proposed" / "swarm.json").read_text())
     assert [row["robots"] for row in doc["rows"]] == [2, 3] and doc["rows"][0]["hops"] == 2
+    # secured, as `swarm launch` is, and once more --insecure (the default --swarm-security both)
+    assert all(r["secure"] == "True" and float(r["insecure_step_median_ms"]) > 0 and r["security_pairs"] == "1"
+               and float(r["secured_step_median_ms"]) == float(r["step_ms_median_ms"]) for r in rows)
+    assert "security costs" in out and "--insecure step" in md
+
+
+def test_security_pairs_alternate_and_take_medians(tmp_path, capsys):
+    code = main(["bench", "--swarm", "--swarm-robots", "2", "--swarm-steps", "4", "--swarm-map", "random:20x20:seed=2",
+                 "--swarm-pairs", "2", "--out", str(tmp_path)])
+    assert code == 0
+    (r,) = json.loads((tmp_path / "proposed" / "swarm.json").read_text())["rows"]
+    assert r["pairs"] == 2 and r["secured_step_ms"] > 0 and r["insecure_step_ms"] > 0
+    assert "2 pairs" in capsys.readouterr().out
+    code = main(["bench", "--swarm", "--swarm-robots", "2", "--swarm-steps", "4", "--swarm-map", "random:20x20:seed=2",
+                 "--swarm-security", "off", "--out", str(tmp_path / "off")])
+    assert code == 0
+    (r,) = json.loads((tmp_path / "off" / "proposed" / "swarm.json").read_text())["rows"]
+    assert r["secure"] is False and r["insecure_step_ms"] is None and r["pairs"] == 0
 
 
 def test_swarm_rows_show_what_is_missing_and_failures():
@@ -51,6 +69,8 @@ def test_swarm_bench_bad_input(capsys):
     assert main(["bench", "--swarm", "--swarm-deadline", "0"]) == 2
     assert "--swarm-deadline" in capsys.readouterr().err
     assert main(["bench", "--faults", "--swarm-deadline", "2"]) == 2  # an option of --swarm only
+    assert main(["bench", "--swarm", "--swarm-pairs", "0"]) == 2
+    assert "--swarm-pairs" in capsys.readouterr().err
 
 
 def test_swarm_bench_recordings_are_whole_runs(tmp_path, capsys):

@@ -14,7 +14,7 @@ import sys
 from collections.abc import Callable, Sequence
 
 from swarm import __version__
-from swarm.planners import ALGORITHMS
+from swarm.planners import ALGORITHMS, DISTRIBUTED
 from swarm.planners.config import OptionError, add_algorithm_arguments
 from world.scenario import DEFAULT_MAP
 
@@ -47,8 +47,8 @@ class Parser(argparse.ArgumentParser):
         self.exit(EXIT_USAGE, f"{self.prog}: error: {message}\n")
 
 
-def add_scenario_arguments(p: argparse.ArgumentParser) -> None:
-    """The scenario options of both `sim` and `launch`."""
+def add_scenario_arguments(p: argparse.ArgumentParser, algorithms: Sequence[str] = ALGORITHMS) -> None:
+    """The scenario options of both `sim` and `launch` (``algorithms``: those the command runs)."""
     g = p.add_argument_group("scenario")
     g.add_argument("--map", default=DEFAULT_MAP, metavar="PATH|random:WxH[:seed=S]",
                    help=f"a MovingAI .map file or a generated map (default {DEFAULT_MAP}, the paper's 20x20 setting)")
@@ -56,7 +56,7 @@ def add_scenario_arguments(p: argparse.ArgumentParser) -> None:
     g.add_argument("--steps", type=int, default=None, metavar="K", help="step budget (default: the paper's 45 per 400 cells)")
     g.add_argument("--seed", type=int, default=0, metavar="S", help="seed of starts, targets and every tie-break (default 0)")
     g.add_argument("--algorithm", default="proposed", metavar="NAME",
-                   help=f"one of {', '.join(ALGORITHMS)} (default proposed)")
+                   help=f"one of {', '.join(algorithms)} (default proposed)")
     g.add_argument("--starts", default=None, metavar='"r,c;r,c;..."',
                    help="start cells (row, col), zero-based; robot ids follow this order (default: seeded random free cells; "
                         "the paper's cells on the default map)")
@@ -91,16 +91,18 @@ def build_parser() -> Parser:
                                    "result JSON and the paper's Fig. 5 (out/sim/ unless --json/--plot/--no-files).")
     add_scenario_arguments(p)
     add_algorithm_arguments(p)
-    p.add_argument("--plot", default=None, metavar="FILE.png", help="write Fig. 5: BIN activity and trajectories")
+    p.add_argument("--plot", default=None, metavar="FILE.png",
+                   help="write Fig. 5: BIN activity and trajectories (.png, .pdf or .svg)")
     p.add_argument("--no-files", action="store_true", help="write nothing unless --json/--plot ask for it")
 
     p = sub.add_parser("launch", help="run the real swarm: a router, a world process and one process per robot",
                        description="The supervisor: hosts an embedded Zenoh router on a free loopback port, starts "
                                    "the world and N robot processes, shows progress, and stops everything on exit. "
                                    "Paths are identical to `swarm sim` with the same options.")
-    add_scenario_arguments(p)
+    add_scenario_arguments(p, DISTRIBUTED)
     add_algorithm_arguments(p)
-    p.add_argument("--plot", default=None, metavar="FILE.png", help="write the trajectories plot")
+    p.add_argument("--plot", default=None, metavar="FILE.png",
+                   help="write Fig. 5: BIN activity and trajectories (.png, .pdf or .svg)")
     p.add_argument("--no-files", action="store_true", help="write nothing unless --json/--plot ask for it")
     p.add_argument("--listen", default=None, metavar="tls/IP:PORT",
                    help="router endpoint (default: tls/127.0.0.1 on a free port; tcp/ with --insecure); another "
@@ -144,7 +146,11 @@ def build_parser() -> Parser:
     p.add_argument("--from-step", type=int, default=0, metavar="S", help="start flooding at step S")
     p.add_argument("--seconds", type=float, default=None, help="stop after this long (default: until killed)")
 
-    p = sub.add_parser("record", help="(started by launch) record a run's bus traffic to MCAP")
+    p = sub.add_parser("record", help="(started by launch) record a run's bus traffic to MCAP",
+                       description="The recorder of a run: subscribes to every key of the run and its liveliness "
+                                   "tokens and writes them to MCAP (layout: swarm/net/recording_format.py), with the "
+                                   "run's metadata and certificates. `swarm launch` starts it (and restarts it into a "
+                                   "new segment if it dies); it only subscribes.")
     add_bus_arguments(p)
     p.add_argument("--out", required=True, metavar="PATH", help="MCAP file to write")
     p.add_argument("--map", default=None, help="map spec, attached to the recording")
@@ -163,7 +169,10 @@ def build_parser() -> Parser:
 
     p = sub.add_parser("robot", help="one robot process; join a run from any host",
                        description="One robot: its own map and BIN copy; senses through the world, exchanges "
-                                   "observations and the decision token with its peers over Zenoh.")
+                                   "observations and the decision token with its peers over Zenoh. A secured run's "
+                                   "robot reads its credentials from --credentials DIR (ca.pem, robotK.pem, "
+                                   "robotK.key, from `swarm credentials issue`), never from the command line or "
+                                   "the environment; an --insecure run's takes a tcp/ endpoint and none.")
     add_bus_arguments(p, "run id (printed by `swarm launch --external-robots`)")
     p.add_argument("--id", type=int, required=True, metavar="K", help="robot id, 0..N-1")
     p.add_argument("--timeout", type=float, default=60.0, metavar="S", help="give up after waiting this long (s)")
@@ -208,7 +217,10 @@ def build_parser() -> Parser:
     p.add_argument("--listen", default=None, metavar="tcp/IP:PORT", help="router endpoint (default: a free loopback port)")
     p.add_argument("--wait", type=float, default=1.0, metavar="S", help="seconds to wait for subscribers first")
 
-    p = sub.add_parser("recover", help="rewrite a truncated recording into a finished, indexed one")
+    p = sub.add_parser("recover", help="rewrite a truncated recording into a finished, indexed one",
+                       description="Rewrite a recording whose recorder was killed (no footer or index, a torn last "
+                                   "chunk) into a finished, indexed MCAP file with everything before the tear; "
+                                   "`analyse`, `replay` and `export` read the torn file as it is, too.")
     p.add_argument("file", metavar="FILE", help="the truncated .mcap")
     p.add_argument("out", metavar="OUT", help="the finished .mcap to write")
 

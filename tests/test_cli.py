@@ -53,6 +53,36 @@ def test_bad_input_is_one_line_exit_2(case, maps, capsys):
     assert needle in lines[0] and "Traceback" not in err
 
 
+def test_unwritable_outputs_are_one_line_before_the_run(tmp_path, capsys):
+    """Each is refused before any step runs (sim and launch check alike), never a traceback."""
+    a_file = tmp_path / "a_file"
+    a_file.write_text("x")
+    (tmp_path / "a_dir").mkdir()
+    cases = [(["--json", str(a_file / "run.json")], "is not a directory"),
+             (["--json", str(tmp_path / "a_dir")], "is a directory"),
+             (["--plot", str(tmp_path / "x.map")], "expected a .png or .pdf or .svg file"),
+             (["--plot", str(a_file / "deeper" / "fig.png")], "is not a directory")]
+    for command in ("sim", "launch"):
+        for argv, needle in cases:
+            code = main([command, "--steps", "3", *argv])
+            err = capsys.readouterr().err
+            assert code == 2 and needle in err and len(err.strip().splitlines()) == 1, (command, argv, err)
+    for argv, needle in [(["--record", str(a_file / "r.mcap")], "is not a directory"),
+                         (["--record", str(tmp_path / "r.txt")], "expected a .mcap file"),
+                         (["--listen", "tcp/notanip:1", "--insecure"], "is not an IP address")]:
+        code = main(["launch", "--steps", "3", *argv])
+        err = capsys.readouterr().err
+        assert code == 2 and needle in err and len(err.strip().splitlines()) == 1, (argv, err)
+    assert main(["export", str(tmp_path / "none.mcap"), "--foxglove", str(tmp_path / "a_dir")]) == 2
+    assert "is a directory" in capsys.readouterr().err
+
+
+def test_launch_help_offers_only_what_launch_runs(capsys):
+    assert main(["launch", "--help"]) == 0
+    out = " ".join(capsys.readouterr().out.split())
+    assert "oracle" not in out and "binswarm" in out and "Fig. 5" in out and "--insecure" in out
+
+
 def test_argparse_errors_are_one_line(capsys):
     assert main(["sim", "--robots"]) == 2
     assert len(capsys.readouterr().err.strip().splitlines()) == 1

@@ -66,6 +66,7 @@ from swarm.net import protocol as P
 from swarm.planners.binswarm import PLAN_KEY, RoutePlan
 from swarm.planners.config import PlannerConfig, config_from_dict
 from swarm.sim import bin_snapshots_from_paths
+from tools.commands import check_output
 from tools.recording import Logged, Recording, RecordingError, RunIndex, read_recording
 
 log = logging.getLogger(__name__)
@@ -768,6 +769,7 @@ def export_foxglove(src: str | Path, out: str | Path) -> ExportSummary:
 
 def run(args: argparse.Namespace) -> int:
     """`swarm export`: 0 on success; a one-line error on stderr and 2 for an unusable file."""
+    check_output(args.foxglove, "--foxglove", (".mcap",))
     try:
         summary = export_foxglove(args.file, args.foxglove)
     except RecordingError as e:

@@ -21,6 +21,7 @@ process compiles (or loads the cache) once, at start-up, not inside a timed deci
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 
 import numpy as np
 from numba import njit
@@ -713,16 +714,13 @@ def trim(dist: np.ndarray, row_of: np.ndarray, starts: np.ndarray, route_start: 
     return out_start, out
 
 
-def warm_up() -> None:
-    """Compile (or load from the cache) every kernel on a tiny problem."""
+def warm_up(progress: Callable[[int, int], None] | None = None) -> None:
+    """Compile (or load from the cache) every kernel on a tiny problem; ``progress(done, total)``
+    after each of them (the first run of a checkout compiles for half a minute)."""
     passable = np.zeros(16, np.bool_)
     passable[5] = passable[6] = True
-    bfs_fields(passable, 4, np.array([5], np.int64), 30000)
     M = np.array([[0, 1, 2, 3], [1, 0, 1, 2], [2, 1, 0, 1], [3, 2, 1, 0]], np.int64)
     rt = np.array([[2, 3], [0, 0]], np.int64)
-    search(M, rt, np.array([2, 0], np.int64), np.zeros(2), 3, np.zeros(1, np.int64), 1000)
-    nearest_neighbour(M, 1)
-    smallest_cut(np.arange(5, dtype=np.int64), M[:1, :2].copy(), np.zeros(1, np.int64), 2)
     none = np.zeros(0, np.int64)
     moves = np.array([-4, -3, -2, -1, 1, 2, 3, 4], np.int64)
     window = np.array([-4, -3, -2, -1, 0, 1, 2, 3, 4], np.int64)
@@ -733,10 +731,21 @@ def warm_up() -> None:
     route_start, starts = np.array([0, 1], np.int64), np.array([5], np.int64)
     tables = (route_start, np.array([6], np.int64), np.zeros(1, np.int64), np.ones(1, np.int64), none, np.zeros(2, np.int64),
               dist, row_of, np.array([5, 6], np.int64))
-    rehearse(passable, passable.copy(), moves, window, 3, tables, True, 30000, np.zeros(2, np.int64),
-             np.zeros(16, np.bool_), starts.copy())
-    greedy_cover(passable, window, 4, passable.copy())
-    prune(np.array([5, 6], np.int64), np.array([1, 0], np.int64), window, passable)
-    move(0, 0, 5, np.ones(8, np.bool_), np.zeros(16, np.bool_), starts, moves, window, passable, tables, True, 30000)
-    trim(dist, row_of, starts, route_start, np.array([6], np.int64), np.array([1], np.int64), 0)
-    assign(dist, row_of, starts, route_start, np.array([6], np.int64), window, passable)
+    steps: list[Callable[[], object]] = [
+        lambda: bfs_fields(passable, 4, np.array([5], np.int64), 30000),
+        lambda: search(M, rt, np.array([2, 0], np.int64), np.zeros(2), 3, np.zeros(1, np.int64), 1000),
+        lambda: nearest_neighbour(M, 1),
+        lambda: smallest_cut(np.arange(5, dtype=np.int64), M[:1, :2].copy(), np.zeros(1, np.int64), 2),
+        lambda: rehearse(passable, passable.copy(), moves, window, 3, tables, True, 30000, np.zeros(2, np.int64),
+                         np.zeros(16, np.bool_), starts.copy()),
+        lambda: greedy_cover(passable, window, 4, passable.copy()),
+        lambda: prune(np.array([5, 6], np.int64), np.array([1, 0], np.int64), window, passable),
+        lambda: move(0, 0, 5, np.ones(8, np.bool_), np.zeros(16, np.bool_), starts, moves, window, passable, tables,
+                     True, 30000),
+        lambda: trim(dist, row_of, starts, route_start, np.array([6], np.int64), np.array([1], np.int64), 0),
+        lambda: assign(dist, row_of, starts, route_start, np.array([6], np.int64), window, passable),
+    ]
+    for done, step in enumerate(steps, 1):
+        step()
+        if progress is not None:
+            progress(done, len(steps))

@@ -125,6 +125,12 @@ def key_done(run: str) -> str:
     return f"{root(run)}/world/done"
 
 
+def key_end(run: str) -> str:
+    """Supervisor -> all: the launch is ending (stopped, failed or finished): every robot stops,
+    those started elsewhere too, instead of waiting out their timeout (:class:`EndMsg`)."""
+    return f"{root(run)}/supervisor/end"
+
+
 def key_obs(run: str, robot: int | str = "*") -> str:
     """(Recordings made before the world sent :func:`key_sensed`) a robot's observation of one
     step, published to all robots; read, no longer written."""
@@ -183,6 +189,8 @@ def owner_of_key(run: str, key: str) -> str | None:
     parts = key[len(prefix):].split("/")
     if parts[0] == "world":
         return "world"
+    if parts == ["supervisor", "end"]:
+        return "supervisor"
     if parts[0] == "robot" and len(parts) == 4 and parts[1].isdigit() and parts[2] in ("part", "token") \
             and parts[3].isdigit():
         return role_of_robot(int(parts[1]))
@@ -557,9 +565,16 @@ class DoneMsg(Message):
     timing: _upto(1_000_000, dict[str, Finite]) = []
 
 
+class EndMsg(Message):
+    """The launch is ending; ``reason`` says how ("stopped (SIGINT)", "failed: ...", "finished")."""
+
+    KIND: ClassVar[str] = "end"
+    reason: Text = ""
+
+
 MESSAGES: dict[str, type[Message]] = {m.KIND: m for m in (RunConfig, SenseRequest, ObservationMsg, TokenMsg, PartMsg,
                                                            MoveMsg, StepMsg, SensedMsg, MovesMsg, HeldMsg, StateMsg,
-                                                           DoneMsg)}
+                                                           DoneMsg, EndMsg)}
 
 
 # ------------------------------------------------------------------------------ envelope

@@ -23,7 +23,7 @@ from mcap.writer import CompressionType, Writer
 
 from swarm import __version__
 from swarm.net import protocol as P
-from swarm.net.recording_format import (KIND_LIVELINESS, KIND_SAMPLE, MAP_ATTACHMENT, MAP_MEDIA_TYPE,
+from swarm.net.recording_format import (EXIT_CANNOT_WRITE, KIND_LIVELINESS, KIND_SAMPLE, MAP_ATTACHMENT, MAP_MEDIA_TYPE,
                                         MESSAGE_ENCODING, RUN_METADATA, SCHEMALESS, channel_metadata,
                                         liveliness_data)
 from swarm.net.credentials import Credentials
@@ -182,7 +182,12 @@ def main(connect: list[str], run: str, out: str, meta_json: str, map_spec: str |
     except ConnectError as e:
         log.error("%s", e)
         return 1
-    sink = McapSink(Path(out), meta, map_text)
+    try:
+        sink = McapSink(Path(out), meta, map_text)
+    except OSError as e:
+        log.error("cannot write the recording %s: %s", out, e.strerror or e)
+        session.close()
+        return EXIT_CANNOT_WRITE
     nonce = bytes.fromhex(meta["nonce"]) if meta.get("nonce") else None
     rec = RecorderProcess(session, run, sink, nonce)
     signal.signal(signal.SIGTERM, lambda *_: rec.stop.set())

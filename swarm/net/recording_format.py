@@ -30,6 +30,7 @@ import msgpack
 MESSAGE_ENCODING = "msgpack"
 SCHEMALESS = 0  # the schema id of every channel
 RUN_METADATA = "binswarm.run"
+EXIT_CANNOT_WRITE = 3  # the recorder's exit code when its file cannot be written: restarting it would not help
 MAP_ATTACHMENT = "map.map"
 MAP_MEDIA_TYPE = "text/plain"
 KIND_SAMPLE = "sample"

@@ -49,6 +49,11 @@ class RobotError(RuntimeError):
     """The run cannot go on for this robot (no world, timeout); one line for the user."""
 
 
+class LaunchEnded(Exception):
+    """The launch announced its end (:class:`swarm.net.protocol.EndMsg`): stop now, whatever the
+    robot was waiting for."""
+
+
 def token_to_msg(token: Token, to: int) -> P.TokenMsg:
     return P.TokenMsg(token.step, to, list(token.order), [(r, c[0], c[1]) for r, c in token.decided.items()],
                       list(token.planned),
@@ -130,6 +135,7 @@ class Mailbox:
     present: set[str] = field(default_factory=set)  # roles whose liveliness token is up
     left: set[str] = field(default_factory=set)  # roles whose token was up and has gone
     done: P.DoneMsg | None = None
+    ended: P.EndMsg | None = None  # the launch announced its end
 
     def gone(self, robot: int) -> bool:
         """Whether ``robot``'s liveliness token went away. A peer whose token has not reached
@@ -158,6 +164,8 @@ class Mailbox:
             self.parts.setdefault((msg.step, msg.robot), msg)
         elif isinstance(msg, P.DoneMsg):
             self.done = msg
+        elif isinstance(msg, P.EndMsg):
+            self.ended = msg
 
     def latest_step(self, at_least: int) -> P.StepMsg | None:
         """The newest step event not older than ``at_least`` (a robot that fell behind skips ahead)."""
@@ -295,6 +303,8 @@ class RobotProcess:
             self.mail.put(self.bus.inbox.get(timeout=timeout))
         except queue.Empty:
             pass
+        if self.mail.ended is not None:
+            raise LaunchEnded(self.mail.ended.reason)
 
     def on_token(self, inbound: Inbound) -> None:
         """A token addressed to this robot (zenoh thread): noted for the robots that ask, then filed."""
@@ -550,6 +560,7 @@ class RobotProcess:
         self.bus.subscribe(P.key_step(run), P.StepMsg)
         self.bus.subscribe(P.key_sensed(run), P.SensedMsg)
         self.bus.subscribe(P.key_done(run), P.DoneMsg)
+        self.bus.subscribe(P.key_end(run), P.EndMsg)
         self.bus.subscribe(P.key_token(run, "*", self.robot), P.TokenMsg, on=self.on_token)
         separation = planner.separation()  # None: the single chain
         reach = planner.token_reach() if separation is not None else None
@@ -661,5 +672,8 @@ def main(connect: list[str], run: str, robot: int, timeout: float = 30.0, faults
         raise RobotError(str(e)) from None
     try:
         return RobotProcess(bus, robot, timeout, faults).run()
+    except LaunchEnded as e:
+        log.warning("robot %d: the launch ended (%s)", robot, e)
+        return 0
     finally:
         bus.close()

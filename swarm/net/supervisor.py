@@ -40,9 +40,11 @@ import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
+import numpy as np
+
 from swarm.net import protocol as P
 from swarm.net.faults import Fault
-from swarm.net.recording_format import segment_path
+from swarm.net.recording_format import EXIT_CANNOT_WRITE, segment_path
 from swarm.net.run_info import run_metadata
 from swarm.planners.config import PlannerConfig
 from swarm.core.result import RunResult
@@ -57,13 +59,15 @@ log = logging.getLogger(__name__)
 
 STOP_GRACE_S = 1.2  # SIGTERM, then SIGKILL after this (a normal end)
 SIGNAL_GRACE_S = 0.8  # the same after SIGTERM/Ctrl-C, to keep within SIGNAL_EXIT_S
-SIGNAL_EXIT_S = 2.0  # the supervisor is gone this long after SIGTERM/Ctrl-C, whatever happens
+SIGNAL_EXIT_S = 2.0  # the supervisor is gone this long after SIGTERM/Ctrl-C, whatever happens ...
+WRITE_GRACE_S = 0.9  # ... or, once its children are stopped, this much later: the partial result and plot
 CLOSE_WAIT_S = 0.3  # the router's close (zenoh may block on a peer that does not read)
 MAX_RESTARTS = 5
 SAMPLE_S = 1.0  # how often the children's CPU time and peak RSS are read
 STALL_DEADLINES = 10  # no step progress for this many deadlines ...
 STALL_PER_ROBOT_S = 0.25  # ... plus this per robot (a loaded machine's slowest steps) is a failure
 DONE_WAIT_S = 3.0  # the world exited after the final step: its result must come within this
+END_FLUSH_S = 0.05  # after announcing the end, before the children are stopped
 
 
 class LaunchError(RuntimeError):
@@ -125,6 +129,7 @@ class Supervisor:
     stall_s: float | None = None
     progress_at: float | None = None  # when the step last advanced (None: no step event yet)
     alive_per_step: dict[int, int] = field(default_factory=dict)  # step -> robots counted in (the chain's hops)
+    seen_steps: dict[int, P.StepMsg] = field(default_factory=dict)  # every step event: an interrupted run's result
     _conts: list[tuple[float, Child]] = field(default_factory=list)  # (when, child) to SIGCONT
     _connect: list[str] = field(default_factory=list)
     _workdir: Path | None = None
@@ -361,6 +366,8 @@ class Supervisor:
                 self.restarts["world"] = self.restarts.get("world", 0) + 1
                 self.note(f"world exited (code {code}) at step {self.step}: restarting it from its snapshot")
                 self.spawn_world(resume=True)
+            elif c.role == "recorder" and code == EXIT_CANNOT_WRITE:
+                raise LaunchError(f"the recorder cannot write {self.record} (see above); nothing to restart it for")
             elif c.role == "recorder":
                 self.note(f"recorder exited (code {code}) at step {self.step}: recording into a new segment")
                 self.spawn_recorder()
@@ -397,7 +404,7 @@ class Supervisor:
                 raise LaunchError(str(e)) from None
             bus = Bus(router, self.run_id, "supervisor", P.Limits(self.scenario.grid.obstacles.shape,
                                                                    self.scenario.robots, self.scenario.steps),
-                      nonce=self.nonce)
+                      signer=creds.signer() if creds is not None else None, nonce=self.nonce)
             bus.watch_liveliness(P.key_alive_all(self.run_id))
             bus.subscribe(P.key_step(self.run_id), P.StepMsg)
             bus.subscribe(P.key_done(self.run_id), P.DoneMsg)
@@ -410,7 +417,7 @@ class Supervisor:
                 if f.action == "garbage":  # started early so that it is ready at its step
                     self.spawn("rogue", ["rogue", *self._connect, "--key", f.target, "--from-step", str(f.step),
                                          "--robots", str(self.scenario.robots)])
-            self.planner.prepare()
+            self.planner.prepare_telling(self.write_err if self.progress else _lines_only(self.write_err))
             self.spawn_world(resume=False)
             if self.external_robots:
                 creds_arg = "--credentials DIR " if self.secure else ""
@@ -434,6 +441,8 @@ class Supervisor:
                     if self.progress:
                         self.write_err("\n")
                     self.sample()  # the last peak RSS of what still runs
+                    if bus is not None:
+                        self.announce_end(bus)
                     self.stop_children(grace)
                     self._self_cpu_s = time.process_time() - self._self_cpu0
                     if bus is not None:
@@ -444,6 +453,43 @@ class Supervisor:
                     self.close_relay(handlers)
             if deferred and self._outcome != 130:  # a signal came while we were stopping
                 _raise_for(deferred[0])
+
+    def announce_end(self, bus: Bus) -> None:
+        """Tell every robot, those started elsewhere too, that the launch ends (they stop at once
+        instead of waiting out their timeout); then give the message a moment to leave."""
+        reason = {0: "finished", 130: "stopped"}.get(self._outcome, "failed")
+        try:
+            bus.publish(P.key_end(self.run_id), P.EndMsg(reason))
+        except Exception as e:  # the router may be failing: the robots then time out on their own
+            log.debug("could not announce the end: %s", e)
+            return
+        time.sleep(END_FLUSH_S)
+
+    def partial_result(self) -> RunResult | None:
+        """The run so far, from the step events seen (an interrupted run): the steps up to the last
+        one seen in a row from 0, with coverage and the targets found recomputed on the ground
+        truth; None before the first step."""
+        from swarm.core.metrics import targets_found
+
+        steps = 0
+        while steps + 1 in self.seen_steps:
+            steps += 1
+        if 0 not in self.seen_steps:
+            return None
+        events = [self.seen_steps[k] for k in range(steps + 1)]
+        paths = [[(int(e.positions[i][0]), int(e.positions[i][1])) for e in events] for i in range(self.scenario.robots)]
+        died = {}  # robots out at the last step seen: since the step that began their last absence
+        for i in range(self.scenario.robots):
+            k = steps
+            while k >= 0 and not events[k].alive[i]:
+                k -= 1
+            if k < steps:
+                died[i] = k + 1
+        g = self.scenario.grid
+        found = targets_found([np.array(p) for p in paths], self.scenario.targets, g.obstacles.shape, steps)
+        return RunResult(g.source, g.height, g.width, self.algorithm, self.scenario.seed, steps, paths,
+                         [tuple(int(x) for x in t) for t in self.scenario.targets], found,
+                         [float(e.coverage) for e in events], died, {"interrupted": True})
 
     def close_relay(self, handlers: list[tuple[logging.StreamHandler, object]]) -> None:
         """Pass on what the children left on stderr (bounded), then log to stderr directly again.
@@ -475,7 +521,10 @@ class Supervisor:
         deadline = time.monotonic() + self.join_timeout_s
         while role not in self.alive:
             self.tick()
-            if time.monotonic() > deadline or (self.children and self.children[-1].poll() not in (None, 0)):
+            code = self.children[-1].poll() if self.children else None
+            if role == "recorder" and code == EXIT_CANNOT_WRITE:
+                raise LaunchError(f"the recorder cannot write {self.record} (see above)")
+            if time.monotonic() > deadline or code not in (None, 0):
                 raise LaunchError(f"the {role} did not start")
             try:
                 self.handle(bus.inbox.get(timeout=0.1))
@@ -500,6 +549,7 @@ class Supervisor:
             self.step, self.coverage = msg.step, msg.coverage
             self.final_seen = msg.final
             self.alive_per_step[msg.step] = sum(msg.alive)
+            self.seen_steps[msg.step] = msg
             if self._cpu_first is None or msg.final:
                 self.sample(rss=msg.final)  # the robots exit on the final event: their last peak RSS
                 snap = (msg.step, time.monotonic(), self.cpu_by_group())
@@ -567,6 +617,11 @@ class Supervisor:
             sys.stderr.flush()
 
 
+def _lines_only(write):
+    """``write`` without the in-place updates (``\r...``) that only a terminal shows well."""
+    return lambda text: None if text.startswith("\r") else write(text)
+
+
 def result_from_json(doc: dict) -> RunResult:
     died = {int(r["id"]): int(r["died_at"]) for r in doc["robots"] if "died_at" in r}
     return RunResult(doc["map"]["source"], int(doc["map"]["height"]), int(doc["map"]["width"]), doc["algorithm"],
@@ -604,15 +659,20 @@ def _on_signal(signum, frame) -> None:  # noqa: ARG001
 
 def _arm_hard_exit(name: str) -> None:
     """After ``SIGNAL_EXIT_S`` (less a margin), kill every child still there and exit with 130,
-    whatever the main thread is doing (blocked in zenoh, at interpreter shutdown, ...)."""
+    whatever the main thread is doing (blocked in zenoh, at interpreter shutdown, ...); if the
+    run has unwound by then (its children stopped), ``WRITE_GRACE_S`` later, so that `swarm
+    launch` can write the interrupted run's result and plot."""
     if _HARD_EXIT.is_set():
         return
     _HARD_EXIT.set()
 
     def fire() -> None:
         time.sleep(SIGNAL_EXIT_S - 0.3)
-        for sup in list(_ACTIVE):
-            sup.kill_all()
+        if _ACTIVE:
+            for sup in list(_ACTIVE):
+                sup.kill_all()
+        else:  # every run has unwound, its children stopped: let its partial result be written
+            time.sleep(WRITE_GRACE_S)
         # one line if stderr takes it at once (nobody may be reading it: never wait for that)
         note = threading.Thread(target=os.write, args=(2, f"swarm launch: stopped ({name}); forced exit\n".encode()),
                                 daemon=True)

@@ -22,6 +22,9 @@ REGISTRY: dict[str, str] = {
     "oracle": "swarm.planners.oracle:OraclePlanner",
 }
 ALGORITHMS: tuple[str, ...] = tuple(REGISTRY)
+#: those a real swarm runs (``Planner.distributed``), named here so that `swarm launch --help` lists
+#: them without importing every planner (a test keeps it in step with the classes)
+DISTRIBUTED: tuple[str, ...] = tuple(n for n in ALGORITHMS if n != "oracle")
 
 
 class UnknownAlgorithm(ValueError):
@@ -42,5 +45,5 @@ def make_planner(name: str, config: PlannerConfig | None = None) -> Planner:
     return planner
 
 
-__all__ = ["ALGORITHMS", "Decision", "DecisionContext", "Planner", "PlannerConfig", "REGISTRY",
+__all__ = ["ALGORITHMS", "DISTRIBUTED", "Decision", "DecisionContext", "Planner", "PlannerConfig", "REGISTRY",
            "UnknownAlgorithm", "make_planner", "planner_class", "take_turn"]

@@ -10,6 +10,9 @@ from __future__ import annotations
 
 from abc import ABC, abstractmethod
 from dataclasses import dataclass
+import importlib.util
+from collections.abc import Callable
+from pathlib import Path
 from typing import Any, ClassVar
 
 import numpy as np
@@ -53,6 +56,15 @@ class Decision:
         return (here[0] + int(dr), here[1] + int(dc))
 
 
+def route_kernels_cached() -> bool:
+    """Whether numba's on-disk cache holds compiled route kernels (``cache=True`` writes its index
+    files beside the module, in ``__pycache__``): then binswarm and the oracle only load them."""
+    spec = importlib.util.find_spec("swarm.core.route_kernels")  # found, not imported: that would load numba
+    if spec is None or spec.origin is None:
+        return False
+    return any((Path(spec.origin).parent / "__pycache__").glob("route_kernels.*.nbi"))
+
+
 class Planner(ABC):
     name: ClassVar[str]
     #: False for planners that must not run in the distributed swarm (they read ground truth).
@@ -72,10 +84,28 @@ class Planner(ABC):
         self.prepare()  # now, not inside a (timed) decision
 
     @classmethod
-    def prepare(cls) -> None:
+    def prepare(cls, progress: Callable[[int, int], None] | None = None) -> None:
         """One-off work before deciding (binswarm and the oracle: compiling their kernels into the
-        on-disk cache). The supervisor runs it once before a swarm starts, so that each robot
-        process, constructing its planner, only loads what was compiled."""
+        on-disk cache), with ``progress(done, total)`` on the way. The supervisor runs it once
+        before a swarm starts, so that each robot process, constructing its planner, only loads
+        what was compiled."""
+
+    @classmethod
+    def prepared(cls) -> bool:
+        """Whether :meth:`prepare` finds its work done already (kernels in the on-disk cache)."""
+        return True
+
+    @classmethod
+    def prepare_telling(cls, write: Callable[[str], None]) -> None:
+        """:meth:`prepare`; when it has work to do (the first run of a checkout), tell ``write``,
+        with progress, so that half a minute of compiling does not look like a hang."""
+        if cls.prepared():
+            cls.prepare()
+            return
+        what = f"compiling {cls.name}'s kernels (once per checkout)"
+        write(f"{what} ...")
+        cls.prepare(lambda done, total: write(f"\r{what}: {done}/{total}"))
+        write("\n")
 
     def bind_ground_truth(self, obstacles: np.ndarray, starts: np.ndarray, seed: int, budget: int) -> None:
         """Called once before the first step by the in-process simulator (never by the distributed

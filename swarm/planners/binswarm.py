@@ -18,6 +18,7 @@ docs/binswarm.md; the measured figures are in the README.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
@@ -30,7 +31,7 @@ from swarm.core.grid import Search, wavefront
 from swarm.core.rng import Purpose
 from swarm.core.routing import (Fields, Geometry, Plan, Rehearsal, RouteSearch, best_by_budget, greedy_complete,
                                 rehearse, viewpoint_kinds, viewpoint_sets)
-from swarm.planners.base import Decision, DecisionContext, Planner
+from swarm.planners.base import Decision, DecisionContext, Planner, route_kernels_cached
 from swarm.planners.config import parse_options
 
 PLAN_KEY = "binswarm_plan"  # token.extra: the plan made this step by the first robot of the order
@@ -339,8 +340,12 @@ class BinswarmPlanner(Planner):
         self.frontier = parse_options(FrontierParams, "frontier", self.config.options)
 
     @classmethod
-    def prepare(cls) -> None:
-        route_kernels.warm_up()
+    def prepare(cls, progress: Callable[[int, int], None] | None = None) -> None:
+        route_kernels.warm_up(progress)
+
+    @classmethod
+    def prepared(cls) -> bool:
+        return route_kernels_cached()
 
     def _routing(self, ctx: DecisionContext) -> bool:
         return ctx.belief.searched.size <= self.params.max_cells

@@ -12,6 +12,7 @@ lies between it and the naive bound. The full account: docs/planners.md#oracle.
 from __future__ import annotations
 
 from collections import OrderedDict
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
@@ -19,7 +20,7 @@ import numpy as np
 
 from swarm.core import route_kernels
 from swarm.core.cooperation import Token
-from swarm.planners.base import Decision, DecisionContext, Planner
+from swarm.planners.base import Decision, DecisionContext, Planner, route_kernels_cached
 from swarm.planners.config import parse_options
 from swarm.core.routing import (INF, Fields, Geometry, Plan, Rehearsal, RouteSearch, best_by_budget, rehearse,
                            viewpoint_kinds, viewpoint_sets)
@@ -162,8 +163,12 @@ class OraclePlanner(Planner):
         self.info: dict = {}
 
     @classmethod
-    def prepare(cls) -> None:
-        route_kernels.warm_up()
+    def prepare(cls, progress: Callable[[int, int], None] | None = None) -> None:
+        route_kernels.warm_up(progress)
+
+    @classmethod
+    def prepared(cls) -> bool:
+        return route_kernels_cached()
 
     def bind_ground_truth(self, obstacles: np.ndarray, starts: np.ndarray, seed: int, budget: int) -> None:
         """Called once by the simulator before the run: plan the whole search on the true map."""

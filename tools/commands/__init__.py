@@ -9,6 +9,8 @@ stderr, exit code 2) raised before anything runs.
 from __future__ import annotations
 
 import argparse
+import os
+from pathlib import Path
 
 from swarm.planners import REGISTRY, UnknownAlgorithm, make_planner, planner_class
 from swarm.planners.config import OptionError, PlannerConfig, config_from_args
@@ -37,3 +39,46 @@ def scenario_from(args: argparse.Namespace) -> Scenario:
         return build_scenario(args.map, args.robots, args.steps, args.seed, args.starts, args.targets)
     except (ScenarioError, MapError, UnknownAlgorithm) as e:
         raise OptionError(str(e)) from None
+
+
+def check_output(path: str | None, what: str, suffixes: tuple[str, ...] = (), directory: bool = False) -> None:
+    """OptionError, before any work, unless ``path`` can be written: not a directory (or, with
+    ``directory``, not a file), under a directory that exists or can be made and is writable, and
+    with one of ``suffixes`` when given (a plot's format is its suffix)."""
+    if path is None:
+        return
+    p = Path(path)
+    if p.is_dir() and not directory:
+        raise OptionError(f"{what} {path}: is a directory; give a file name")
+    if suffixes and p.suffix.lower() not in suffixes:
+        raise OptionError(f"{what} {path}: expected a {' or '.join(suffixes)} file")
+    if p.exists() and directory and not p.is_dir():
+        raise OptionError(f"{what} {path}: is a file; give a directory")
+    parent = p if directory else p.parent
+    while not parent.exists() and parent != parent.parent:
+        parent = parent.parent
+    if not parent.is_dir():
+        raise OptionError(f"{what} {path}: {parent} is not a directory")
+    if not os.access(parent, os.W_OK | os.X_OK):
+        raise OptionError(f"{what} {path}: cannot write under {parent}")
+
+
+PLOT_SUFFIXES = (".png", ".pdf", ".svg")
+
+
+def check_run_outputs(args: argparse.Namespace) -> None:
+    """`sim` and `launch`: --json and --plot before the run, not after it."""
+    check_output(args.json, "--json")
+    check_output(args.plot, "--plot", PLOT_SUFFIXES)
+
+
+def prepare_planner(algorithm: str) -> None:
+    """The planner's one-off work (compiling binswarm's kernels), said on stderr when there is some."""
+    import sys
+
+    def write(text: str) -> None:
+        if sys.stderr.isatty() or not text.startswith("\r"):
+            sys.stderr.write(text)
+            sys.stderr.flush()
+
+    planner_class(algorithm).prepare_telling(write)

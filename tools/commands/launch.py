@@ -7,18 +7,19 @@ process starts; the result is then written and plotted like `swarm sim`'s.
 from __future__ import annotations
 
 import argparse
+import ipaddress
 import logging
 import sys
 
 from swarm.net.commands import check_run_id, endpoints
 from swarm.net.credentials import Authority, CredentialError, private_dir
-from swarm.net.transport import scheme_of
+from swarm.net.transport import parse_endpoint, scheme_of
 from swarm.net.faults import FaultSpecError, parse_fault
 from swarm.net.supervisor import LaunchError, Supervisor, Terminated, install_signal_handlers, new_run_id, write_result
 from swarm.planners import planner_class
 from swarm.planners.config import OptionError
 from swarm.sim import bin_snapshots_from_paths
-from tools.commands import planner_config, scenario_from
+from tools.commands import check_output, check_run_outputs, planner_config, scenario_from
 from tools.plots import plot_fig5
 
 log = logging.getLogger("swarm")
@@ -30,6 +31,12 @@ def check_security(args: argparse.Namespace) -> None:
         raise OptionError("--insecure runs without credentials: drop --credentials/--keep-credentials")
     if args.listen:
         endpoints([args.listen], "--listen")
+        host = parse_endpoint(args.listen)[0]
+        try:
+            ipaddress.ip_address(host)
+        except ValueError:
+            raise OptionError(f"--listen {args.listen}: {host!r} is not an IP address (a router listens on an "
+                              "address of this machine, e.g. tls/127.0.0.1:7447)") from None
         want = "tcp" if args.insecure else "tls"
         if scheme_of(args.listen) != want:
             raise OptionError(f"--listen {args.listen}: a{'n insecure' if args.insecure else ' secured'} run listens "
@@ -49,8 +56,30 @@ def check_security(args: argparse.Namespace) -> None:
             raise OptionError(f"--keep-credentials: {e}") from None
 
 
+def write_outputs(args: argparse.Namespace, result, scenario, config, run_id: str, record: str | None,
+                  announce: bool = False) -> str:
+    """The run result JSON and Fig. 5 where --json / --plot / the defaults say; what was written."""
+    written = []
+    json_out = args.json or (None if args.no_files else f"out/launch/{run_id}.json")
+    if json_out:
+        write_result(result, json_out)
+        written.append(json_out)
+        if announce:
+            print(f"run result: {json_out}")
+    if args.plot or (not args.no_files and args.json is None):
+        plot_out = args.plot or f"out/launch/{run_id}.png"
+        snapshots = bin_snapshots_from_paths(scenario.grid.obstacles, result.path_arrays(), config,
+                                             {min(10, result.steps), result.steps})
+        plot_fig5(scenario.grid.obstacles, result.path_arrays(), snapshots, plot_out, scenario.targets, result.summary())
+        written.append(plot_out)
+        if announce:
+            print(f"plot: {plot_out}")
+    return ", ".join(written) or (f"recording {record}" if record else "nothing written (--no-files)")
+
+
 def run(args: argparse.Namespace) -> int:
     scenario = scenario_from(args)
+    check_run_outputs(args)
     config = planner_config(args)
     if not planner_class(args.algorithm).distributed:
         raise OptionError(f"--algorithm {args.algorithm} reads the ground truth: it runs in `swarm sim` only")
@@ -66,6 +95,7 @@ def run(args: argparse.Namespace) -> int:
         raise OptionError(f"--deadline must be > 0, got {args.deadline}")
     run_id = check_run_id(args.run) if args.run else new_run_id()
     record = None if args.no_record else (args.record or f"recordings/{run_id}.mcap")
+    check_output(record, "--record", (".mcap",))
     sup = Supervisor(scenario, args.algorithm, config, args.listen, args.external_robots, run_id,
                      deadline_s=args.deadline, join_timeout_s=args.join_timeout,
                      progress=sys.stderr.isatty() and not args.quiet, record=record, faults=faults,
@@ -77,21 +107,19 @@ def run(args: argparse.Namespace) -> int:
         print(f"swarm launch: failed: {e}", file=sys.stderr)
         return 1
     except (KeyboardInterrupt, Terminated) as e:
-        print(f"swarm launch: stopped ({e or 'SIGINT'}); all processes ended", file=sys.stderr)
+        signal_name = str(e) or "SIGINT"
+        partial = sup.partial_result()
+        if partial is None:
+            print(f"swarm launch: stopped ({signal_name}) before the first step; all processes ended", file=sys.stderr)
+            return 130
+        where = write_outputs(args, partial, scenario, config, run_id, record)
+        print(f"swarm launch: stopped ({signal_name}) after step {partial.steps} of {scenario.steps}; all "
+              f"processes ended; the partial result (\"interrupted\": true): {where}", file=sys.stderr)
         return 130
     print(result.summary())
     if record:
         print(f"recording: {record}")
-    json_out = args.json or (None if args.no_files else f"out/launch/{run_id}.json")
-    if json_out:
-        write_result(result, json_out)
-        print(f"run result: {json_out}")
-    if args.plot or (not args.no_files and args.json is None):
-        plot_out = args.plot or f"out/launch/{run_id}.png"
-        snapshots = bin_snapshots_from_paths(scenario.grid.obstacles, result.path_arrays(), config,
-                                             {min(10, scenario.steps), scenario.steps})
-        plot_fig5(scenario.grid.obstacles, result.path_arrays(), snapshots, plot_out, scenario.targets, result.summary())
-        print(f"plot: {plot_out}")
+    write_outputs(args, result, scenario, config, run_id, record, announce=True)
     if sup.ready_at is not None:
         log.info("swarm up and ready in %.2f s", sup.ready_at - sup.started_at)
     return 0

@@ -6,12 +6,14 @@ import argparse
 from pathlib import Path
 
 from swarm.sim import simulate
-from tools.commands import planner_config, scenario_from
+from tools.commands import check_run_outputs, planner_config, prepare_planner, scenario_from
 from tools.plots import plot_fig5
 
 
 def run(args: argparse.Namespace) -> int:
     scenario = scenario_from(args)
+    check_run_outputs(args)
+    prepare_planner(args.algorithm)
     config = planner_config(args)
     json_out, plot_out = args.json, args.plot
     if json_out is None and plot_out is None and not args.no_files:

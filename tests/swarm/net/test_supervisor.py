@@ -136,3 +136,49 @@ def test_the_default_deadline_is_the_planners():
     assert Supervisor(scenario, "proposed").deadline_s == 1.0
     assert Supervisor(scenario, "binswarm").deadline_s == planner_class("binswarm").step_deadline_s > 1.0
     assert Supervisor(scenario, "binswarm", deadline_s=3.0).deadline_s == 3.0
+
+
+def test_a_recorder_that_cannot_write_ends_the_launch_in_one_line(swarm_runner):
+    """Not restarted in a loop: as root the early check lets /proc pass (root may write anywhere
+    the permissions say), and the recorder itself reports it once; otherwise the check does."""
+    import os
+
+    code, _, err, _ = swarm_runner.launch("--record", "/proc/binswarm-cannot-write.mcap", "--steps", "5", timeout=30)
+    lines = [x for x in err.strip().splitlines() if x.strip()]
+    if os.geteuid() == 0:
+        assert code == 1 and "the recorder cannot write /proc/binswarm-cannot-write.mcap" in lines[-1], err
+        assert err.count("cannot write the recording") == 1  # started once
+    else:
+        assert code == 2 and len(lines) == 1 and "--record" in lines[0]
+
+
+def test_an_interrupted_launch_leaves_its_result_and_stops_robots_elsewhere(swarm_runner):
+    """Ctrl-C mid-run: a result marked interrupted with the steps so far and its plot; robots
+    started by hand hear the launch end and stop at once instead of waiting out their timeout."""
+    import json
+    import os
+
+    port = free_port()
+    ep = f"tcp/127.0.0.1:{port}"
+    out, plot = swarm_runner.tmp / "partial.json", swarm_runner.tmp / "partial.png"
+    sup = swarm_runner.start("launch", "--run", swarm_runner.run_id, "--quiet", "--listen", ep, "--insecure",
+                             "--external-robots", "--robots", "2", "--steps", "100000", "--map", "random:40x40:seed=1",
+                             "--json", str(out), "--plot", str(plot), "--no-record")
+    robots = [swarm_runner.start("robot", "--connect", ep, "--run", swarm_runner.run_id, "--id", str(k),
+                                 "--timeout", "60") for k in range(2)]
+    time.sleep(4.0)  # joined, and stepping
+    assert sup.poll() is None
+    t0 = time.monotonic()
+    sup.send_signal(signal.SIGINT)
+    _, err = sup.communicate(timeout=15)
+    took = time.monotonic() - t0
+    assert sup.returncode == 130, err[-2000:]
+    assert "stopped (SIGINT) after step" in err.strip().splitlines()[-1]
+    for r in robots:
+        _, rerr = r.communicate(timeout=10)
+        assert r.returncode == 0 and "the launch ended" in rerr, rerr[-1000:]
+    assert time.monotonic() - t0 < 8 and took < 6, f"stopping took {took:.1f} s"
+    doc = json.loads(out.read_text())
+    assert doc["interrupted"] is True and doc["steps"] > 0
+    assert all(len(r["path"]) == doc["steps"] + 1 for r in doc["robots"]) and len(doc["coverage"]) == doc["steps"] + 1
+    assert plot.stat().st_size > 0 and os.path.getsize(out) > 0

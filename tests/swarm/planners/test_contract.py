@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from swarm.core.metrics import coverage_curve, targets_found
-from swarm.planners import ALGORITHMS, REGISTRY, make_planner
+from swarm.planners import ALGORITHMS, DISTRIBUTED, REGISTRY, make_planner, planner_class
 from world.scenario import build_scenario
 from swarm.sim import simulate
 from world.maps import GridMap
@@ -79,6 +79,26 @@ def test_the_seed_drives_the_run(algorithm):
 def test_every_registered_planner_is_constructible_and_named():
     for name in REGISTRY:
         assert make_planner(name).name == name
+
+
+def test_the_distributed_list_is_the_classes():
+    """`swarm launch --help` lists DISTRIBUTED without importing the planners: it must match them."""
+    assert DISTRIBUTED == tuple(n for n in ALGORITHMS if planner_class(n).distributed)
+
+
+def test_a_planner_with_nothing_to_compile_prepares_silently_and_one_with_kernels_tells():
+    said: list[str] = []
+    planner_class("proposed").prepare_telling(said.append)
+    assert said == []
+    binswarm = planner_class("binswarm")
+    binswarm.prepare_telling(said.append)
+    if binswarm.prepared():  # the kernels are in the on-disk cache (any run after the first)
+        assert said == []
+    else:  # pragma: no cover - the first run of a checkout
+        assert said[0].startswith("compiling binswarm's kernels") and said[-1] == "\n"
+    steps: list[tuple[int, int]] = []
+    binswarm.prepare(lambda done, total: steps.append((done, total)))
+    assert steps and steps[-1][0] == steps[-1][1] == len(steps)
 
 
 def test_algorithms_differ_and_beat_random():

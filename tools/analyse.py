@@ -57,7 +57,7 @@ from swarm.net.recording_format import KIND_LIVELINESS, KIND_SAMPLE, MAP_ATTACHM
 from swarm.planners.config import config_from_dict
 from swarm.sim import bin_snapshots_from_paths
 from tools.plots import draw_activity, draw_trajectories, pyplot
-from tools.recording import Logged, Provenance, Recording, RecordingError, RunIndex, read_recording
+from tools.recording import Logged, Provenance, Recording, RecordingError, RunIndex, read_recording, run_state
 from world.maps import GridMap, load_map, reachable_mask
 
 FORMAT = "binswarm.analysis/1"
@@ -494,8 +494,7 @@ def _opt(x: Any) -> str:
 
 def summary(a: Analysis) -> str:
     d = a.doc
-    state = ("TRUNCATED (torn file)" if d["file_truncated"] else "TRUNCATED (no final step)") if d["truncated"] \
-        else "finished"
+    state = run_state(d["file_truncated"], not d["truncated"])
     if d["done"] is not None and not d["done"]["ok"]:
         state += f"; the run failed: {d['done']['reason']}"
     budget = f"/{d['steps_budget']}" if d["steps_budget"] is not None else ""

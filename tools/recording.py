@@ -412,3 +412,11 @@ def read_recording(path: str | Path) -> Recording:
     first.records.sort(key=lambda r: r.log_time)
     first.segments = len(parts)
     return first
+
+
+def run_state(truncated_file: bool, finished: bool) -> str:
+    """What `analyse` and `recover` call a recording: "finished", or TRUNCATED, with why (the
+    file torn, or the run's final step never recorded)."""
+    if truncated_file:
+        return "TRUNCATED (torn file)"
+    return "finished" if finished else "TRUNCATED (no final step)"

@@ -165,6 +165,10 @@ def verify(rec: Recording) -> Verification:
     out = Verification()
     steps = RunIndex.of(rec).steps
     last_decided: dict[int, int] = {}  # robot -> the last step it made a move
+    announced = [k for k, st in steps.items() if st.event is not None]
+    # a run stopped mid-way (Ctrl-C: the file is whole, the run is not) ends in a step it may not
+    # have recorded whole; a torn file may stop inside any step
+    unfinished_last = None if any(steps[k].event.msg.final for k in announced) or not announced else max(announced)
     for k in sorted(steps):
         inputs = steps[k]
         if inputs.event is None or inputs.event.msg.final:
@@ -179,7 +183,7 @@ def verify(rec: Recording) -> Verification:
                 headings[i] = d if d is not None else headings[i]
             prev[i] = here
         live = [i for i in range(n) if alive[i]]
-        if rec.truncated and set(live) - set(inputs.moves):
+        if (rec.truncated or k == unfinished_last) and set(live) - set(inputs.moves):
             out.unverified_tail = k  # the recording was cut inside this step
             break
         unseen = sorted(set(live) - set(inputs.observations))

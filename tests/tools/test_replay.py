@@ -136,6 +136,13 @@ def test_truncated_and_recovered(recorded_run, tmp_path, capsys):
     again = read_recording(fixed)
     assert not again.truncated and [r.data for r in again.records] == [r.data for r in partial.records]
     assert again.meta == partial.meta and again.map_text == partial.map_text
+    # recover and analyse call a recording by the same names
+    out = capsys.readouterr().out
+    assert f"{cut} was TRUNCATED (torn file); the copy is TRUNCATED (no final step)" in out
+    assert main(["analyse", str(cut)]) == 0 and "TRUNCATED (torn file)" in capsys.readouterr().out
+    assert main(["analyse", str(fixed)]) == 0 and "TRUNCATED (no final step)" in capsys.readouterr().out
+    assert main(["recover", str(path), str(tmp_path / "again.mcap")]) == 0
+    assert f"{path} was finished; the copy is finished" in capsys.readouterr().out
 
 
 def test_unsigned_forgeries_are_ignored(recorded_run, tmp_path, capsys):
@@ -175,3 +182,21 @@ def test_the_verdict_on_a_pinned_recording_is_unchanged(name):
     v = verify(load(Path(__file__).parent / "data" / f"{name}.mcap"))
     assert v.ok and not v.mismatches
     assert (v.decisions, v.tokens, v.skipped, v.unverified_tail) == PINNED[name]
+
+
+def test_a_run_stopped_inside_a_step_verifies_up_to_it(recorded_run, tmp_path, capsys):
+    """A whole file whose run stopped mid-step (Ctrl-C): the whole steps verify, the half-recorded
+    last one is reported, not failed."""
+    path, _ = recorded_run
+    rec = read_recording(path)
+    step10 = next(i for i, r in enumerate(rec.records) if r.topic == P.key_step(rec.run)
+                  and P.unpack_envelope(r.data)["body"]["step"] == 10)
+    moves = [r for r in rec.records[step10 + 1:] if r.topic.endswith("/move")
+             and P.unpack_envelope(r.data)["body"]["step"] == 10][:2]
+    sink = McapSink(tmp_path / "stopped.mcap", rec.meta, rec.map_text)
+    for r in [*rec.records[:step10 + 1], *moves]:
+        sink.write(Sample(r.topic, r.kind, r.data, r.publish_time, r.log_time), sequence=r.sequence)
+    sink.finish()
+    assert main(["replay", str(tmp_path / "stopped.mcap"), "--verify"]) == 0
+    out = capsys.readouterr().out
+    assert "all match" in out and "stops inside step 10" in out and "40 decisions" in out

@@ -36,7 +36,8 @@ def verify(file: str, rec) -> int:
         print(f"mismatch: {m}")
     verdict = ("all match" if v.ok else f"{len(v.mismatches)} mismatches" if v.mismatches
                else "nothing to verify (no complete step recorded)")
-    tail = "" if v.unverified_tail is None else f" (truncated: steps from {v.unverified_tail} on not recorded whole)"
+    tail = "" if v.unverified_tail is None else (f" (the recording stops inside step {v.unverified_tail}: "
+                                                 f"steps from {v.unverified_tail} on not recorded whole, not verified)")
     n_skip = len(v.skipped)
     skipped = f" ({n_skip} turn{'s' if n_skip != 1 else ''} of robots that made no move gone around)" if n_skip else ""
     handed = f"{v.parts} parts" if v.parts else f"{v.tokens} tokens"  # local chains hand on parts

@@ -85,6 +85,32 @@ def _name(common: str) -> "x509.Name":
     return x509.Name([x509.NameAttribute(NameOID.COMMON_NAME, common)])
 
 
+def _builder(subject: str, issuer: "x509.Name", key: Ed25519PrivateKey) -> "x509.CertificateBuilder":
+    """A certificate for ``subject``'s ``key``, valid from a few minutes ago (clocks differ) for
+    ``VALID_DAYS``; the caller adds its extensions and signs."""
+    import datetime as dt
+
+    from cryptography import x509
+
+    now = dt.datetime.now(dt.timezone.utc)
+    return (x509.CertificateBuilder().subject_name(_name(subject)).issuer_name(issuer)
+            .public_key(key.public_key()).serial_number(x509.random_serial_number())
+            .not_valid_before(now - dt.timedelta(minutes=5)).not_valid_after(now + dt.timedelta(days=VALID_DAYS)))
+
+
+def _key_pem(key: Ed25519PrivateKey) -> bytes:
+    return key.private_bytes(serialization.Encoding.PEM, serialization.PrivateFormat.PKCS8,
+                             serialization.NoEncryption())
+
+
+def _load_key(path: Path, what: str, public: object = None) -> Ed25519PrivateKey:
+    """The Ed25519 private key at ``path``; with ``public``, it must be that public key's."""
+    key = serialization.load_pem_private_key(_read(path, what), None)
+    if not isinstance(key, Ed25519PrivateKey) or (public is not None and key.public_key() != public):
+        raise CredentialError(f"{path} is not the {what}" if public is not None else f"{path} is not an Ed25519 key")
+    return key
+
+
 @dataclass(frozen=True)
 class Identity:
     """One process's certificate and private key (PEM)."""
@@ -108,15 +134,10 @@ class Authority:
 
     @classmethod
     def new(cls, name: str = "binswarm run CA") -> "Authority":
-        import datetime as dt
-
         from cryptography import x509
 
         key = Ed25519PrivateKey.generate()
-        now = dt.datetime.now(dt.timezone.utc)
-        cert = (x509.CertificateBuilder().subject_name(_name(name)).issuer_name(_name(name))
-                .public_key(key.public_key()).serial_number(x509.random_serial_number())
-                .not_valid_before(now - dt.timedelta(minutes=5)).not_valid_after(now + dt.timedelta(days=VALID_DAYS))
+        cert = (_builder(name, _name(name), key)
                 .add_extension(x509.BasicConstraints(ca=True, path_length=0), critical=True)
                 .add_extension(x509.KeyUsage(digital_signature=True, key_cert_sign=True, crl_sign=True,
                                              content_commitment=False, key_encipherment=False, data_encipherment=False,
@@ -129,12 +150,7 @@ class Authority:
     def load(cls, directory: str | os.PathLike, need_key: bool = True) -> "Authority":
         d = Path(directory)
         cert = load_cert(_read(d / CA_CERT, "CA certificate"), d / CA_CERT)
-        key = None
-        if need_key:
-            data = _read(d / CA_KEY, "CA key (made by `swarm credentials init`)")
-            key = serialization.load_pem_private_key(data, None)
-            if not isinstance(key, Ed25519PrivateKey) or key.public_key() != cert.public_key():
-                raise CredentialError(f"{d / CA_KEY} is not the key of {d / CA_CERT}")
+        key = _load_key(d / CA_KEY, f"key of {d / CA_CERT}", cert.public_key()) if need_key else None
         return cls(cert, key)
 
     @property
@@ -145,8 +161,7 @@ class Authority:
         d = private_dir(directory)
         _write(d / CA_CERT, self.cert_pem, 0o644)
         if self.key is not None:
-            _write(d / CA_KEY, self.key.private_bytes(serialization.Encoding.PEM, serialization.PrivateFormat.PKCS8,
-                                                      serialization.NoEncryption()), 0o600)
+            _write(d / CA_KEY, _key_pem(self.key), 0o600)
 
     def issue(self, role: str, hosts: tuple[str, ...] = ()) -> Identity:
         """A certificate for ``role`` (its common name). ``hosts``: the IP addresses or names a
@@ -154,32 +169,26 @@ class Authority:
         if self.key is None:
             raise CredentialError("this CA has no key here: certificates are issued where `swarm credentials init` ran")
         check_role(role)
-        import datetime as dt
         import ipaddress
 
         from cryptography import x509
         from cryptography.x509.oid import ExtendedKeyUsageOID
 
         key = Ed25519PrivateKey.generate()
-        now = dt.datetime.now(dt.timezone.utc)
         names: list[x509.GeneralName] = []
         for h in hosts:
             try:
                 names.append(x509.IPAddress(ipaddress.ip_address(h)))
             except ValueError:
                 names.append(x509.DNSName(h))
-        builder = (x509.CertificateBuilder().subject_name(_name(role)).issuer_name(self.cert.subject)
-                   .public_key(key.public_key()).serial_number(x509.random_serial_number())
-                   .not_valid_before(now - dt.timedelta(minutes=5)).not_valid_after(now + dt.timedelta(days=VALID_DAYS))
+        builder = (_builder(role, self.cert.subject, key)
                    .add_extension(x509.BasicConstraints(ca=False, path_length=None), critical=True)
                    .add_extension(x509.ExtendedKeyUsage([ExtendedKeyUsageOID.CLIENT_AUTH,
                                                          ExtendedKeyUsageOID.SERVER_AUTH]), critical=False))
         if names:
             builder = builder.add_extension(x509.SubjectAlternativeName(names), critical=False)
         cert = builder.sign(self.key, None)
-        return Identity(role, cert.public_bytes(serialization.Encoding.PEM),
-                        key.private_bytes(serialization.Encoding.PEM, serialization.PrivateFormat.PKCS8,
-                                          serialization.NoEncryption()))
+        return Identity(role, cert.public_bytes(serialization.Encoding.PEM), _key_pem(key))
 
     def check(self, cert: x509.Certificate, role: str | None = None) -> None:
         """CredentialError unless ``cert`` was issued by this CA (for ``role``, when given)."""
@@ -270,13 +279,9 @@ class Credentials:
 
     def check(self) -> None:
         """CredentialError unless the CA, the certificate and the key belong together."""
-        creds, role = self, self.role
-        ca = Authority.load(creds.directory, need_key=False)
-        cert = load_cert(_read(creds.cert, f"certificate for {role}"), creds.cert)
-        ca.check(cert, role)
-        key = serialization.load_pem_private_key(_read(creds.key, f"key for {role}"), None)
-        if not isinstance(key, Ed25519PrivateKey) or key.public_key() != cert.public_key():
-            raise CredentialError(f"{creds.key} is not the key of {creds.cert}")
+        cert = load_cert(_read(self.cert, f"certificate for {self.role}"), self.cert)
+        Authority.load(self.directory, need_key=False).check(cert, self.role)
+        _load_key(self.key, f"key of {self.cert}", cert.public_key())
 
     @property
     def ca(self) -> Path:
@@ -292,10 +297,7 @@ class Credentials:
 
     def signer(self) -> EnvelopeSigner:
         """What signs this process's envelopes, with its certificate's key."""
-        key = serialization.load_pem_private_key(_read(self.key, f"key for {self.role}"), None)
-        if not isinstance(key, Ed25519PrivateKey):
-            raise CredentialError(f"{self.key} is not an Ed25519 key")
-        return EnvelopeSigner(key)
+        return EnvelopeSigner(_load_key(self.key, f"key for {self.role}"))
 
     def tls(self, listening: bool, connecting: bool = True) -> dict:
         """Zenoh's ``transport.link.tls`` section for this process (file paths, never the keys):

@@ -126,8 +126,9 @@ def key_done(run: str) -> str:
 
 
 def key_end(run: str) -> str:
-    """Supervisor -> all: the launch is ending (stopped, failed or finished): every robot stops,
-    those started elsewhere too, instead of waiting out their timeout (:class:`EndMsg`)."""
+    """Supervisor -> all: the launch is ending before its run did (stopped or failed): every robot
+    stops, those started elsewhere too, instead of waiting out their timeout (:class:`EndMsg`);
+    a finished run's robots stop on the world's done."""
     return f"{root(run)}/supervisor/end"
 
 
@@ -566,7 +567,7 @@ class DoneMsg(Message):
 
 
 class EndMsg(Message):
-    """The launch is ending; ``reason`` says how ("stopped (SIGINT)", "failed: ...", "finished")."""
+    """The launch is ending before its run did; ``reason`` says how ("stopped" or "failed")."""
 
     KIND: ClassVar[str] = "end"
     reason: Text = ""
@@ -643,17 +644,18 @@ class Encoder:
             env["i"] = self.incarnation
         packed = _ENCODER.encode(env)
         if self.secret is not None:
-            env["mac"] = _mac(self.secret, packed)
-            return _ENCODER.encode(env)
-        if self.signer is None:
-            return packed
-        return _with_entry(packed, _SIG_ENTRY, self.signer.sign(packed))
+            return _with_entry(packed, _MAC_ENTRY, _mac(self.secret, packed))
+        return _signed(packed, self.signer)
 
 
 def pack_envelope(env: dict, signer: Signer | None = None) -> bytes:
     """A raw envelope (a dict as :func:`unpack_envelope` gives it, without ``sig``) packed and
     signed as its sender's Encoder would: for tools and tests that rewrite recorded messages."""
-    packed = msgpack.packb(env, use_bin_type=True)
+    return _signed(msgpack.packb(env, use_bin_type=True), signer)
+
+
+def _signed(packed: bytes, signer: Signer | None) -> bytes:
+    """A packed envelope with its sender's signature appended (as is, without a signer)."""
     return packed if signer is None else _with_entry(packed, _SIG_ENTRY, signer.sign(packed))
 
 

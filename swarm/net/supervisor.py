@@ -128,7 +128,6 @@ class Supervisor:
     #: no step progress for this long is a failure; None: derived from the deadline and the size
     stall_s: float | None = None
     progress_at: float | None = None  # when the step last advanced (None: no step event yet)
-    alive_per_step: dict[int, int] = field(default_factory=dict)  # step -> robots counted in (the chain's hops)
     seen_steps: dict[int, P.StepMsg] = field(default_factory=dict)  # every step event: an interrupted run's result
     _conts: list[tuple[float, Child]] = field(default_factory=list)  # (when, child) to SIGCONT
     _connect: list[str] = field(default_factory=list)
@@ -157,6 +156,11 @@ class Supervisor:
         if self.stall_s is not None:
             return self.stall_s
         return STALL_DEADLINES * self.deadline_s + STALL_PER_ROBOT_S * self.scenario.robots
+
+    @property
+    def alive_per_step(self) -> dict[int, int]:
+        """Step -> robots counted in (the single chain's hops), from the step events seen."""
+        return {k: sum(ev.alive) for k, ev in self.seen_steps.items()}
 
     @property
     def metadata(self) -> dict[str, str]:
@@ -252,6 +256,10 @@ class Supervisor:
         self.spawn("recorder", ["record", *self._connect, "--out", str(segment_path(self.record, self._segments)),
                                 "--map", self.scenario.grid.source, "--meta", json.dumps(meta)])
         self._segments += 1
+
+    def cannot_record(self) -> LaunchError:
+        """A recorder that cannot write its file: restarting it would not help."""
+        return LaunchError(f"the recorder cannot write {self.record} (see above); nothing to restart it for")
 
     def stop_children(self, grace: float = STOP_GRACE_S) -> None:
         """SIGTERM every child we started (after a SIGCONT: a stopped process cannot act on it),
@@ -367,7 +375,7 @@ class Supervisor:
                 self.note(f"world exited (code {code}) at step {self.step}: restarting it from its snapshot")
                 self.spawn_world(resume=True)
             elif c.role == "recorder" and code == EXIT_CANNOT_WRITE:
-                raise LaunchError(f"the recorder cannot write {self.record} (see above); nothing to restart it for")
+                raise self.cannot_record()
             elif c.role == "recorder":
                 self.note(f"recorder exited (code {code}) at step {self.step}: recording into a new segment")
                 self.spawn_recorder()
@@ -417,7 +425,7 @@ class Supervisor:
                 if f.action == "garbage":  # started early so that it is ready at its step
                     self.spawn("rogue", ["rogue", *self._connect, "--key", f.target, "--from-step", str(f.step),
                                          "--robots", str(self.scenario.robots)])
-            self.planner.prepare_telling(self.write_err if self.progress else _lines_only(self.write_err))
+            self.planner.prepare_telling(self.write_err, live=self.progress)
             self.spawn_world(resume=False)
             if self.external_robots:
                 creds_arg = "--credentials DIR " if self.secure else ""
@@ -441,7 +449,7 @@ class Supervisor:
                     if self.progress:
                         self.write_err("\n")
                     self.sample()  # the last peak RSS of what still runs
-                    if bus is not None:
+                    if bus is not None and self._outcome != 0:  # a finished run's robots stop on its done
                         self.announce_end(bus)
                     self.stop_children(grace)
                     self._self_cpu_s = time.process_time() - self._self_cpu0
@@ -457,7 +465,7 @@ class Supervisor:
     def announce_end(self, bus: Bus) -> None:
         """Tell every robot, those started elsewhere too, that the launch ends (they stop at once
         instead of waiting out their timeout); then give the message a moment to leave."""
-        reason = {0: "finished", 130: "stopped"}.get(self._outcome, "failed")
+        reason = "stopped" if self._outcome == 130 else "failed"
         try:
             bus.publish(P.key_end(self.run_id), P.EndMsg(reason))
         except Exception as e:  # the router may be failing: the robots then time out on their own
@@ -523,7 +531,7 @@ class Supervisor:
             self.tick()
             code = self.children[-1].poll() if self.children else None
             if role == "recorder" and code == EXIT_CANNOT_WRITE:
-                raise LaunchError(f"the recorder cannot write {self.record} (see above)")
+                raise self.cannot_record()
             if time.monotonic() > deadline or code not in (None, 0):
                 raise LaunchError(f"the {role} did not start")
             try:
@@ -548,7 +556,6 @@ class Supervisor:
                 self.progress_at = time.monotonic()
             self.step, self.coverage = msg.step, msg.coverage
             self.final_seen = msg.final
-            self.alive_per_step[msg.step] = sum(msg.alive)
             self.seen_steps[msg.step] = msg
             if self._cpu_first is None or msg.final:
                 self.sample(rss=msg.final)  # the robots exit on the final event: their last peak RSS
@@ -615,11 +622,6 @@ class Supervisor:
         else:
             sys.stderr.write(text)
             sys.stderr.flush()
-
-
-def _lines_only(write):
-    """``write`` without the in-place updates (``\r...``) that only a terminal shows well."""
-    return lambda text: None if text.startswith("\r") else write(text)
 
 
 def result_from_json(doc: dict) -> RunResult:

@@ -96,15 +96,16 @@ class Planner(ABC):
         return True
 
     @classmethod
-    def prepare_telling(cls, write: Callable[[str], None]) -> None:
+    def prepare_telling(cls, write: Callable[[str], None], live: bool = True) -> None:
         """:meth:`prepare`; when it has work to do (the first run of a checkout), tell ``write``,
-        with progress, so that half a minute of compiling does not look like a hang."""
+        with progress updated in place when ``live`` (a terminal), so that half a minute of
+        compiling does not look like a hang."""
         if cls.prepared():
             cls.prepare()
             return
         what = f"compiling {cls.name}'s kernels (once per checkout)"
         write(f"{what} ...")
-        cls.prepare(lambda done, total: write(f"\r{what}: {done}/{total}"))
+        cls.prepare((lambda done, total: write(f"\r{what}: {done}/{total}")) if live else None)
         write("\n")
 
     def bind_ground_truth(self, obstacles: np.ndarray, starts: np.ndarray, seed: int, budget: int) -> None:

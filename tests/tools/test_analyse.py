@@ -80,9 +80,7 @@ def test_json_recomputes_the_run_result(analysed):
 
 def test_every_sender_is_complete(analysed):
     doc, _ = analysed
-    # the supervisor's one message: the launch's end, which robots elsewhere stop on
-    assert set(doc["senders"]) == {"world", "robot0", "robot1", "robot2", "robot3", "supervisor"}
-    assert doc["senders"]["supervisor"]["count"] == 1 and doc["message_kinds"]["end"] == 1
+    assert set(doc["senders"]) == {"world", "robot0", "robot1", "robot2", "robot3"}
     for sender, s in doc["senders"].items():
         assert (s["gaps"], s["duplicates"]) == (0, 0), (sender, s)
     assert doc["gaps"] == 0 and doc["duplicates"] == 0

@@ -41,20 +41,18 @@ def scenario_from(args: argparse.Namespace) -> Scenario:
         raise OptionError(str(e)) from None
 
 
-def check_output(path: str | None, what: str, suffixes: tuple[str, ...] = (), directory: bool = False) -> None:
-    """OptionError, before any work, unless ``path`` can be written: not a directory (or, with
-    ``directory``, not a file), under a directory that exists or can be made and is writable, and
-    with one of ``suffixes`` when given (a plot's format is its suffix)."""
+def check_output(path: str | None, what: str, suffixes: tuple[str, ...] = ()) -> None:
+    """OptionError, before any work, unless the file ``path`` can be written: not a directory,
+    under a directory that exists or can be made and is writable, and with one of ``suffixes``
+    when given (a plot's format is its suffix)."""
     if path is None:
         return
     p = Path(path)
-    if p.is_dir() and not directory:
+    if p.is_dir():
         raise OptionError(f"{what} {path}: is a directory; give a file name")
     if suffixes and p.suffix.lower() not in suffixes:
         raise OptionError(f"{what} {path}: expected a {' or '.join(suffixes)} file")
-    if p.exists() and directory and not p.is_dir():
-        raise OptionError(f"{what} {path}: is a file; give a directory")
-    parent = p if directory else p.parent
+    parent = p.parent
     while not parent.exists() and parent != parent.parent:
         parent = parent.parent
     if not parent.is_dir():
@@ -77,8 +75,7 @@ def prepare_planner(algorithm: str) -> None:
     import sys
 
     def write(text: str) -> None:
-        if sys.stderr.isatty() or not text.startswith("\r"):
-            sys.stderr.write(text)
-            sys.stderr.flush()
+        sys.stderr.write(text)
+        sys.stderr.flush()
 
-    planner_class(algorithm).prepare_telling(write)
+    planner_class(algorithm).prepare_telling(write, live=sys.stderr.isatty())

@@ -44,7 +44,6 @@ import json
 import math
 import sys
 from collections import Counter
-from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -57,7 +56,8 @@ from swarm.net.recording_format import KIND_LIVELINESS, KIND_SAMPLE, MAP_ATTACHM
 from swarm.planners.config import config_from_dict
 from swarm.sim import bin_snapshots_from_paths
 from tools.plots import draw_activity, draw_trajectories, pyplot
-from tools.recording import Logged, Provenance, Recording, RecordingError, RunIndex, read_recording, run_state
+from tools.recording import (Logged, Provenance, Recording, RecordingError, RunIndex, Track, inside_of,
+                             read_recording, run_result, run_state, track_of, trusted_result)
 from world.maps import GridMap, load_map, reachable_mask
 
 FORMAT = "binswarm.analysis/1"
@@ -112,11 +112,6 @@ def _int_meta(meta: dict[str, str], key: str) -> int | None:
         return None
 
 
-def _inside(shape: tuple[int, ...]) -> Callable[[Any], bool]:
-    h, w = int(shape[0]), int(shape[1])
-    return lambda c: 0 <= c[0] < h and 0 <= c[1] < w
-
-
 def _grid(rec: Recording) -> GridMap:
     """The recorded map (attachment); a generated map can also be rebuilt from its name."""
     try:
@@ -146,39 +141,6 @@ def _params(rec: Recording) -> dict[str, Any]:
 
 # ------------------------------------------------------------------------------ the run result
 
-def _run_result(done: P.DoneMsg | None) -> dict | None:
-    """The result a finished run published, if it did."""
-    return done.result if done is not None and done.ok and done.result else None
-
-
-def _cells_or_none(v: Any, inside: Callable[[Any], bool]) -> list[Cell] | None:
-    """A list of on-map [row, col] cells from untrusted JSON, or None if it is anything else."""
-    if not isinstance(v, list):
-        return None
-    out = []
-    for c in v:
-        if not (isinstance(c, list) and len(c) == 2 and all(isinstance(x, int) and not isinstance(x, bool) for x in c)):
-            return None
-        if not inside(c):
-            return None
-        out.append((c[0], c[1]))
-    return out
-
-
-def _trusted_result(result: dict | None, shape: tuple[int, ...], n: int) -> tuple[list | None, list | None]:
-    """The run result's paths and targets, only where they are well-formed (the DoneMsg schema
-    checks no more than "a map"): a malformed result is ignored, never a traceback."""
-    if not result:
-        return None, None
-    inside = _inside(shape)
-    robots = result.get("robots")
-    paths = None
-    if isinstance(robots, list) and len(robots) == n and all(isinstance(r, dict) for r in robots):
-        paths = [_cells_or_none(r.get("path"), inside) for r in robots]
-        paths = None if any(p is None for p in paths) else paths
-    return paths, _cells_or_none(result.get("targets"), inside)
-
-
 # ------------------------------------------------------------------------------ paths
 
 def _step_events(rec: Recording, index: RunIndex, shape: tuple[int, ...],
@@ -193,58 +155,13 @@ def _step_events(rec: Recording, index: RunIndex, shape: tuple[int, ...],
     robots = _int_meta(rec.meta, "robots")
     n = robots if robots is not None else len(events[min(events)].msg.positions)
     events = {k: ev for k, ev in events.items() if len(ev.msg.positions) == n}
-    inside = _inside(shape)
+    inside = inside_of(shape)
     if not events or not all(inside(c) for ev in events.values() for c in ev.msg.positions):
         raise AnalyseError(f"{rec.path}: the step events do not fit the recorded map and robots")
     return n, events
 
 
-@dataclass
-class _Track:
-    """Where the robots were at steps 0 .. steps and who was alive then."""
-
-    positions: list[list[Cell]]
-    alive: list[list[bool]]
-    filled: list[int] = field(default_factory=list)  # steps without an event, rebuilt from other records
-
-    @property
-    def steps(self) -> int:
-        return len(self.positions) - 1
-
-
-def _track(events: dict[int, Logged[P.StepMsg]], index: RunIndex, n: int, result_paths: list | None,
-           inside: Callable[[Any], bool]) -> _Track:
-    """Each step's positions from its step event, else from that step's observations, else from
-    the run result; a robot that is away keeps its cell. Ends where nothing says where a robot was."""
-    track = _Track([], [])
-    for k in range(max(events) + 1):
-        ev = events.get(k)
-        if ev is not None:
-            track.positions.append([tuple(p) for p in ev.msg.positions])
-            track.alive.append(list(ev.msg.alive))
-            continue
-        prev_alive = track.alive[-1] if track.alive else [True] * n
-        observed = index.steps[k].observations if k in index.steps else {}
-        row: list[Cell | None] = []
-        for i in range(n):
-            o = observed.get(i)
-            if o is not None and inside(o.cell):
-                row.append(o.cell)
-            elif result_paths is not None and k < len(result_paths[i]):
-                row.append(tuple(result_paths[i][k]))
-            elif not prev_alive[i]:
-                row.append(track.positions[-1][i])
-            else:
-                row.append(None)
-        if any(c is None for c in row):
-            break  # nothing in the recording says where the robots were: stop here
-        track.positions.append(row)  # type: ignore[arg-type]
-        track.alive.append(prev_alive)
-        track.filled.append(k)
-    return track
-
-
-def _robot_paths(track: _Track, n: int) -> tuple[list[np.ndarray], dict[int, int]]:
+def _robot_paths(track: Track, n: int) -> tuple[list[np.ndarray], dict[int, int]]:
     """Each robot's path, and the step each robot that is gone at the end was last alive (it died
     then: the path stops there)."""
     steps = track.steps
@@ -293,7 +210,7 @@ class _Coverage:
     matches_events: bool     # equal to the coverage every recorded step event announced
 
 
-def _coverage(grid: GridMap, meta: dict[str, str], paths: list[np.ndarray], track: _Track,
+def _coverage(grid: GridMap, meta: dict[str, str], paths: list[np.ndarray], track: Track,
               events: dict[int, Logged[P.StepMsg]]) -> _Coverage:
     steps = track.steps
     total = [float(x) for x in M.coverage_curve(paths, grid.obstacles.shape, steps)]
@@ -327,7 +244,7 @@ class _Targets:
 def _targets(index: RunIndex, meta: dict[str, str], paths: list[np.ndarray], shape: tuple[int, ...], steps: int,
              result_targets: list | None) -> _Targets:
     """Targets found: by the paths over the run result's targets, else as many as observed."""
-    inside = _inside(shape)
+    inside = inside_of(shape)
     seen = sorted({tuple(t) for k, s in index.steps.items() if k <= steps
                    for o in s.observations.values() for t in o.targets if inside(t)})
     if result_targets is None:
@@ -417,10 +334,10 @@ def analyse_recording(rec: Recording) -> Analysis:
     shape = grid.obstacles.shape
     index = RunIndex.of(rec)
     done = index.done.msg if index.done is not None else None
-    result = _run_result(done)
+    result = run_result(done)
     n, events = _step_events(rec, index, shape, done)
-    result_paths, result_targets = _trusted_result(result, shape, n)
-    track = _track(events, index, n, result_paths, _inside(shape))
+    result_paths, result_targets = trusted_result(result, shape, n)
+    track = track_of(events, index, n, result_paths, inside_of(shape))
     steps = track.steps
     paths, died_at = _robot_paths(track, n)
     robots = _robots_doc(paths, died_at)
@@ -431,8 +348,8 @@ def analyse_recording(rec: Recording) -> Analysis:
         **_header(rec, grid, result),
         "steps": steps,
         "steps_budget": _int_meta(rec.meta, "steps"),
-        "truncated": bool(rec.truncated or not finished),
-        "file_truncated": bool(rec.truncated),
+        "truncated": bool(rec.tail_torn or not finished),
+        "file_truncated": bool(rec.tail_torn),  # a torn segment before the last is joined over
         "finished": finished,
         "done": None if done is None else {"ok": done.ok, "reason": done.reason},
         "coverage": cov.total,
@@ -460,7 +377,8 @@ def _header(rec: Recording, grid: GridMap, result: dict | None) -> dict[str, Any
     """The JSON's first keys: which file, run, map, algorithm and seed."""
     meta = rec.meta
     h, w = grid.obstacles.shape
-    return {"format": FORMAT, "file": str(rec.path), "segments": rec.segments, "run": rec.run,
+    return {"format": FORMAT, "file": str(rec.path), "segments": rec.segments, "refetched": rec.refetched,
+            "missed_reported": rec.missed(), "run": rec.run,
             "map": {"source": meta.get("map", grid.source), "height": int(h), "width": int(w)},
             "algorithm": meta.get("algorithm", result.get("algorithm") if result else None),
             "seed": _int_meta(meta, "seed")}
@@ -514,6 +432,9 @@ def summary(a: Analysis) -> str:
         f"  messages {tot['count']} ({tot['bytes'] / 1024:.1f} KiB of payload), {tot['invalid']} invalid, "
         f"{tot['liveliness']} liveliness; {len(d['senders'])} senders: {d['gaps']} gaps, {d['duplicates']} duplicates",
     ]
+    if d["segments"] > 1 or d["missed_reported"]:
+        lines.append(f"  recorded in {d['segments']} segments, joined: {d['refetched']} messages fetched again from "
+                     f"the publishers' caches (taken once), {d['missed_reported']} reported missed")
     pv = d["provenance"]
     lines.append({"certificates": f"  provenance: every message checked against its sender's certificate "
                                   f"({len(pv['certificates'])} from the run's CA); {pv['unsigned_or_forged']} "

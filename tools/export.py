@@ -67,7 +67,8 @@ from swarm.planners.binswarm import PLAN_KEY, RoutePlan
 from swarm.planners.config import PlannerConfig, config_from_dict
 from swarm.sim import bin_snapshots_from_paths
 from tools.commands import check_output
-from tools.recording import Logged, Recording, RecordingError, RunIndex, read_recording
+from tools.recording import (Logged, Recording, RecordingError, RunIndex, inside_of, read_recording, run_result,
+                             step_ranges, track_of, trusted_result)
 
 log = logging.getLogger(__name__)
 
@@ -485,7 +486,7 @@ class _Run:
     steps: list[Logged[P.StepMsg]] = field(init=False)
 
     def __post_init__(self) -> None:
-        self.steps = self.index.contiguous_events()
+        self.steps = steps_across_gaps(self.index, self.obstacles.shape, int(self.rec.meta.get("robots", 0)) or None)
 
     @property
     def height(self) -> int:
@@ -529,19 +530,22 @@ class _Run:
         return out
 
     def move(self, step: int, robot: int) -> P.MoveMsg | None:
-        m = self.index.steps[step].moves.get(robot)
+        st = self.index.steps.get(step)
+        m = None if st is None else st.moves.get(robot)
         return None if m is None else m.msg
 
     def vbins(self, step: int) -> list[tuple[int, np.ndarray]]:
         """(receiving robot, VBIN) of the step's tokens that carry a VBIN of the map's size."""
         h, w = self.obstacles.shape
+        st = self.index.steps.get(step)
         return [(to, np.frombuffer(m.vbin_q, "<f8").reshape(h, w))
-                for to, m in self.index.steps[step].tokens.items()
+                for to, m in (st.tokens.items() if st else ())
                 if m.vbin_q is not None and len(m.vbin_q) == h * w * 8]
 
     def found_at(self, step: int) -> set[tuple[int, int]]:
         """The targets the step's observations report."""
-        return {tuple(c) for o in self.index.steps[step].observations.values() for c in o.targets}
+        st = self.index.steps.get(step)
+        return {tuple(c) for o in (st.observations.values() if st else ()) for c in o.targets}
 
 
 def plans_of(extras: dict[int, list[dict]], robots: int, shape: tuple[int, int], src: str) -> dict[int, RoutePlan]:
@@ -568,6 +572,32 @@ def plan_extras(index: RunIndex) -> dict[int, list[dict]]:
     return out
 
 
+def steps_across_gaps(index: RunIndex, shape: tuple[int, int], robots: int | None) -> list[Logged[P.StepMsg]]:
+    """The step events of steps 0, 1, ... to the last one recorded; one the recording lacks (a gap)
+    is rebuilt where the robots were then can be told (tools.recording.track_of: the step's
+    observations, the run result), logged halfway between its neighbours, and ends the list where
+    nothing can."""
+    events = index.events()
+    if not events:
+        return []
+    n = robots or len(events[min(events)].msg.positions)
+    events = {k: ev for k, ev in events.items() if len(ev.msg.positions) == n}
+    if not events:
+        return []
+    done = index.done.msg if index.done is not None else None
+    paths, _ = trusted_result(run_result(done), shape, n)
+    track = track_of(events, index, n, paths, inside_of(shape))
+    out: list[Logged[P.StepMsg]] = []
+    for k in range(track.steps + 1):
+        ev = events.get(k)
+        if ev is None:
+            before = out[-1].log_time if out else min(e.log_time for e in events.values())
+            after = min((e.log_time for j, e in events.items() if j > k), default=before)
+            ev = Logged((before + after) // 2, -1, P.StepMsg(k, track.positions[k], track.alive[k], 0.0, False, []))
+        out.append(ev)
+    return out
+
+
 def _load(src: str | Path) -> _Run:
     rec = read_recording(src)
     try:
@@ -578,14 +608,20 @@ def _load(src: str | Path) -> _Run:
         raise RecordingError(f"{src}: no map attached (not a binswarm recording?)")
     obstacles = np.asarray(grid.obstacles, bool)
     index = RunIndex.of(rec)
-    steps = index.contiguous_events()
-    if not steps:
+    events = index.events()
+    if not events:
         raise RecordingError(f"{src}: no step of the run was recorded (nothing to export)")
-    if len(steps) < len(index.events()):
-        log.warning("%s: step %d is missing; exporting steps 0-%d only", src, len(steps), len(steps) - 1)
-    n = len(steps[0].msg.positions)
-    if any(len(ev.msg.positions) != n for ev in steps):
+    n = len(events[min(events)].msg.positions)
+    if any(len(ev.msg.positions) != n for ev in events.values()):
         raise RecordingError(f"{src}: the step messages disagree on the number of robots")
+    steps = steps_across_gaps(index, obstacles.shape, n)
+    missing = sorted(set(range(len(steps))) - set(events))
+    if missing:
+        log.warning("%s: steps %s are missing from the recording: drawn from where the robots were then", src,
+                    step_ranges(missing))
+    if len(steps) <= max(events):
+        log.warning("%s: nothing tells where the robots were at step %d; exporting steps 0-%d only", src,
+                    len(steps), len(steps) - 1)
     plans = plans_of(plan_extras(index), n, obstacles.shape, str(src))
     return _Run(rec, index, obstacles, plans)
 
@@ -678,7 +714,11 @@ def _events(run: _Run) -> list[tuple[int, str, dict]]:
                 f"/{total} found, {res.get('steps', run.last_step)} steps", "world")
         else:
             add(t, LOG_ERROR, f"run failed: {d.reason or 'no reason given'}", "world")
-    if run.rec.truncated:
+    missing = [k for k, ev in enumerate(run.steps) if ev.seq < 0]
+    if missing:
+        add(run.steps[missing[0]].log_time, LOG_WARNING, f"steps {step_ranges(missing)} are missing from the recording: "
+            "robots drawn where they were then", "export")
+    if run.rec.tail_torn:
         add(run.last_time, LOG_WARNING, f"recording truncated: exported steps 0-{run.last_step}", "export")
     elif run.index.done is None:
         add(run.last_time, LOG_WARNING, f"the recording ends without the run's result (last step {run.last_step})",
@@ -750,7 +790,7 @@ def export_foxglove(src: str | Path, out: str | Path) -> ExportSummary:
                 channels[topic] = w.register_channel(topic, JSON, schema_ids[schema])
                 counts[topic] = 0
             w.add_metadata("binswarm.export", {"source": str(src), "run": run.rec.run, "frame": FRAME,
-                                               "steps": str(len(run.steps)), "truncated": str(run.rec.truncated)})
+                                               "steps": str(len(run.steps)), "truncated": str(run.rec.tail_torn)})
             for t, topic, msg in heapq.merge(_step_stream(run), events, key=lambda e: e[0]):
                 w.add_message(channels[topic], log_time=int(t), publish_time=int(t), sequence=counts[topic],
                               data=json.dumps(msg, separators=(",", ":")).encode())
@@ -761,7 +801,7 @@ def export_foxglove(src: str | Path, out: str | Path) -> ExportSummary:
         if tmp.exists():
             tmp.unlink()
     return ExportSummary(src, out, run.rec.run, len(run.steps[0].msg.positions), len(run.steps),
-                         run.rec.truncated, run.index.done is not None, counts,
+                         run.rec.tail_torn, run.index.done is not None, counts,
                          sum(1 for k in run.plans if k <= run.last_step))
 
 

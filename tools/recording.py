@@ -2,7 +2,9 @@
 
 The file layout is defined beside the recorder, in swarm/net/recording_format.py. The reader
 also takes a file whose recorder was killed (no footer or index, a torn last chunk: everything
-before the tear is read) and a run recorded in several segments (read as one, in log-time order).
+before the tear is read) and a run recorded in several segments (read as one, in log-time order:
+a restarted recorder fetches from the publishers' caches what its predecessor may not have
+written, so a message that an earlier segment holds is taken once).
 
 :class:`RunIndex` walks the records once. Every sample is decoded and validated (its sender's
 signature too when the run was secured: :class:`Provenance`); the valid ones are filed per step -- the step event, the
@@ -22,7 +24,7 @@ from __future__ import annotations
 import json
 import logging
 from collections import Counter
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Generic, TypeVar
@@ -32,13 +34,14 @@ from mcap.records import Attachment, Channel, Message, Metadata
 from mcap.stream_reader import StreamReader
 
 from swarm.net import protocol as P
-from swarm.net.recording_format import (KIND_LIVELINESS, KIND_SAMPLE, MAP_ATTACHMENT, RUN_METADATA, channel_kind,
-                                        liveliness_alive, segment_path)
+from swarm.net.recording_format import (KIND_LIVELINESS, KIND_MISS, KIND_SAMPLE, MAP_ATTACHMENT, RUN_METADATA,
+                                        channel_kind, liveliness_alive, miss_count, segment_path)
 from world.maps import GridMap, parse_map
 
 log = logging.getLogger(__name__)
 
 M = TypeVar("M")
+Cell = tuple[int, int]
 
 
 class RecordingError(ValueError):
@@ -61,8 +64,10 @@ class Recording:
     records: list[Record]
     meta: dict[str, str] = field(default_factory=dict)
     map_text: str | None = None
-    truncated: bool = False
+    truncated: bool = False  # a segment of it is torn (a killed recorder)
+    tail_torn: bool = False  # its last segment is: the run's end may be cut inside a step
     segments: int = 1
+    refetched: int = 0  # samples a later segment holds again (fetched from a cache), taken once
     _provenance: Provenance | None = field(default=None, repr=False, compare=False)
 
     @property
@@ -107,6 +112,11 @@ class Recording:
                 yield rec, prov.decode(rec.data, self.run, rec.topic, limits)
             except P.ProtocolError:
                 continue
+
+    def missed(self) -> int:
+        """Samples Zenoh reported lost: gaps in a publisher's sequence its cache no longer held."""
+        counts = (miss_count(r.data) for r in self.records if r.kind == KIND_MISS)
+        return sum(c[1] for c in counts if c is not None)
 
     def liveliness(self) -> Iterator[tuple[Record, bool]]:
         for rec in self.records:
@@ -195,6 +205,8 @@ class RunIndex:
     kinds: Counter[str] = field(default_factory=Counter)                # valid messages per kind
     sender_seqs: dict[str, list[int]] = field(default_factory=dict)     # sender -> seq of each of its envelopes
     unattributed: Counter[str] = field(default_factory=Counter)         # samples of no sender, per reason
+    # (sender, incarnation) -> seq -> step, of the valid messages that belong to a step
+    step_of_seq: dict[tuple[str, int], dict[int, int]] = field(default_factory=dict)
     first_time: int | None = None                                       # log times of the first and last record
     last_time: int | None = None
 
@@ -230,6 +242,7 @@ class RunIndex:
         self._attribute((env.sender, env.seq))
         if isinstance(env.msg, STEP_MESSAGES):
             self.steps.setdefault(env.msg.step, StepIndex(env.msg.step)).add(r.log_time, env)
+            self.step_of_seq.setdefault((env.sender, env.incarnation), {})[env.seq] = env.msg.step
         elif isinstance(env.msg, P.DoneMsg) and self.done is None:
             self.done = Logged(r.log_time, env.seq, env.msg)
 
@@ -242,6 +255,17 @@ class RunIndex:
     def events(self) -> dict[int, Logged[P.StepMsg]]:
         """Step -> its step event, for the steps whose event was recorded."""
         return {k: s.event for k, s in self.steps.items() if s.event is not None}
+
+    def incomplete_steps(self) -> set[int]:
+        """Steps a message of which may be missing: where a sender's sequence has a hole, every
+        step from that of the message before the hole to that of the message after it."""
+        out: set[int] = set()
+        for steps in self.step_of_seq.values():
+            seqs = sorted(steps)
+            for a, b in zip(seqs, seqs[1:]):
+                if b > a + 1:
+                    out.update(range(min(steps[a], steps[b]), max(steps[a], steps[b]) + 1))
+        return out
 
     def contiguous_events(self) -> list[Logged[P.StepMsg]]:
         """The step events of steps 0, 1, ... up to the first one missing."""
@@ -331,6 +355,91 @@ class Provenance:
         return key is not None and P.verify_signature(data, key)
 
 
+# ------------------------------------------------------------------------------ where the robots were
+
+def inside_of(shape: tuple[int, ...]) -> Callable[[Any], bool]:
+    h, w = int(shape[0]), int(shape[1])
+    return lambda c: 0 <= c[0] < h and 0 <= c[1] < w
+
+
+def run_result(done: P.DoneMsg | None) -> dict | None:
+    """The result a finished run published, if it did."""
+    return done.result if done is not None and done.ok and done.result else None
+
+
+def cells_or_none(v: Any, inside: Callable[[Any], bool]) -> list[Cell] | None:
+    """A list of on-map [row, col] cells from untrusted JSON, or None if it is anything else."""
+    if not isinstance(v, list):
+        return None
+    out = []
+    for c in v:
+        if not (isinstance(c, list) and len(c) == 2 and all(isinstance(x, int) and not isinstance(x, bool) for x in c)):
+            return None
+        if not inside(c):
+            return None
+        out.append((c[0], c[1]))
+    return out
+
+
+def trusted_result(result: dict | None, shape: tuple[int, ...], n: int) -> tuple[list | None, list | None]:
+    """The run result's paths and targets, only where they are well-formed (the DoneMsg schema
+    checks no more than "a map"): a malformed result is ignored, never a traceback."""
+    if not result:
+        return None, None
+    inside = inside_of(shape)
+    robots = result.get("robots")
+    paths = None
+    if isinstance(robots, list) and len(robots) == n and all(isinstance(r, dict) for r in robots):
+        paths = [cells_or_none(r.get("path"), inside) for r in robots]
+        paths = None if any(p is None for p in paths) else paths
+    return paths, cells_or_none(result.get("targets"), inside)
+
+
+@dataclass
+class Track:
+    """Where the robots were at steps 0 .. steps and who was alive then."""
+
+    positions: list[list[Cell]]
+    alive: list[list[bool]]
+    filled: list[int] = field(default_factory=list)  # steps without an event, rebuilt from other records
+
+    @property
+    def steps(self) -> int:
+        return len(self.positions) - 1
+
+
+def track_of(events: dict[int, Logged[P.StepMsg]], index: RunIndex, n: int, result_paths: list | None,
+           inside: Callable[[Any], bool]) -> Track:
+    """Each step's positions from its step event, else from that step's observations, else from
+    the run result; a robot that is away keeps its cell. Ends where nothing says where a robot was."""
+    track = Track([], [])
+    for k in range(max(events) + 1):
+        ev = events.get(k)
+        if ev is not None:
+            track.positions.append([tuple(p) for p in ev.msg.positions])
+            track.alive.append(list(ev.msg.alive))
+            continue
+        prev_alive = track.alive[-1] if track.alive else [True] * n
+        observed = index.steps[k].observations if k in index.steps else {}
+        row: list[Cell | None] = []
+        for i in range(n):
+            o = observed.get(i)
+            if o is not None and inside(o.cell):
+                row.append(o.cell)
+            elif result_paths is not None and k < len(result_paths[i]):
+                row.append(tuple(result_paths[i][k]))
+            elif not prev_alive[i]:
+                row.append(track.positions[-1][i])
+            else:
+                row.append(None)
+        if any(c is None for c in row):
+            break  # nothing in the recording says where the robots were: stop here
+        track.positions.append(row)  # type: ignore[arg-type]
+        track.alive.append(prev_alive)
+        track.filled.append(k)
+    return track
+
+
 # ------------------------------------------------------------------------------ reading
 
 def _read_finished(f) -> tuple[list[Record], dict, str | None]:
@@ -392,26 +501,45 @@ def read_one(path: Path) -> Recording:
         f.seek(0)
         try:
             records, meta, map_text = _read_finished(f)
-            return Recording(path, records, meta, map_text, False)
+            return Recording(path, records, meta, map_text, False, False)
         except Exception:
             f.seek(0)
             records, meta, map_text, truncated = _read_stream(f)
-            return Recording(path, records, meta, map_text, True)
+            return Recording(path, records, meta, map_text, True, True)
 
 
 def read_recording(path: str | Path) -> Recording:
-    """One run, read from its file and any continuation segments, in log-time order."""
+    """One run, read from its file and any continuation segments, in log-time order; a sample a
+    later segment holds again (the same bytes on the same key) is taken once."""
     parts = [read_one(p) for p in segment_paths(path)]
     first = parts[0]
+    seen = {(r.topic, r.data) for r in first.records if r.kind == KIND_SAMPLE}
     for extra in parts[1:]:
-        first.records.extend(extra.records)
+        for r in extra.records:
+            if r.kind == KIND_SAMPLE:
+                if (r.topic, r.data) in seen:
+                    first.refetched += 1
+                    continue
+                seen.add((r.topic, r.data))
+            first.records.append(r)
         for k, v in extra.meta.items():
             first.meta.setdefault(k, v)
         first.map_text = first.map_text or extra.map_text
         first.truncated = first.truncated or extra.truncated
     first.records.sort(key=lambda r: r.log_time)
     first.segments = len(parts)
+    first.tail_torn = parts[-1].truncated
     return first
+
+
+def step_ranges(steps: list[int]) -> str:
+    """[3, 4, 5, 9] -> '3-5, 9'."""
+    out, start = [], steps[0]
+    for a, b in zip(steps, steps[1:] + [None]):
+        if b != a + 1:
+            out.append(f"{start}-{a}" if a > start else f"{a}")
+            start = b
+    return ", ".join(out)
 
 
 def run_state(truncated_file: bool, finished: bool) -> str:

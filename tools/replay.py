@@ -57,6 +57,9 @@ class Verification:
     mismatches: list[str] = field(default_factory=list)
     skipped: list[tuple[int, int]] = field(default_factory=list)  # (step, robot): no move recorded, gone around
     unverified_tail: int | None = None  # first step of a truncated recording's incomplete tail
+    missing: list[int] = field(default_factory=list)  # steps the recording does not hold whole (gaps)
+    unverified: list[int] = field(default_factory=list)  # steps after a gap, before the state was recorded again
+    stopped: str | None = None  # why the decisions after a gap cannot be re-run at all
 
     @property
     def ok(self) -> bool:
@@ -163,37 +166,58 @@ def verify(rec: Recording) -> Verification:
     prev: list[tuple[int, int] | None] = [None] * n
     lo, hi = -config.bin.D, config.bin.B
     out = Verification()
-    steps = RunIndex.of(rec).steps
+    index = RunIndex.of(rec)
+    steps = index.steps
+    holes = index.incomplete_steps()
     last_decided: dict[int, int] = {}  # robot -> the last step it made a move
     announced = [k for k, st in steps.items() if st.event is not None]
-    # a run stopped mid-way (Ctrl-C: the file is whole, the run is not) ends in a step it may not
-    # have recorded whole; a torn file may stop inside any step
-    unfinished_last = None if any(steps[k].event.msg.final for k in announced) or not announced else max(announced)
-    for k in sorted(steps):
-        inputs = steps[k]
-        if inputs.event is None or inputs.event.msg.final:
+    # a run stopped mid-way (Ctrl-C: the file is whole, the run is not), or a torn last segment,
+    # ends in a step it may not have recorded whole
+    finished = any(steps[k].event.msg.final for k in announced)
+    end = max(announced, default=-1)
+    stale = False  # a gap since the last step verified: the beliefs are out of date
+    for k in range(end + 1):
+        inputs = steps.get(k)
+        if inputs is None or inputs.event is None:
+            out.missing.append(k)
+            stale = True
+            continue
+        if inputs.event.msg.final:
             continue
         ev = inputs.event.msg
         positions = np.array(ev.positions, dtype=np.int64)
         alive = np.array(ev.alive, bool)
         for i in range(n):
             here = (int(positions[i][0]), int(positions[i][1]))
-            if prev[i] is not None:
+            if prev[i] is not None and not stale:  # across a gap: the heading comes with the state
                 d = heading_of((here[0] - prev[i][0], here[1] - prev[i][1]))
                 headings[i] = d if d is not None else headings[i]
             prev[i] = here
         live = [i for i in range(n) if alive[i]]
-        if (rec.truncated or k == unfinished_last) and set(live) - set(inputs.moves):
+        if k == end and (rec.tail_torn or not finished) and set(live) - set(inputs.moves):
             out.unverified_tail = k  # the recording was cut inside this step
             break
-        unseen = sorted(set(live) - set(inputs.observations))
-        if unseen:
-            out.mismatches.append(f"step {k}: observations missing for robots {unseen}")
+        if k in holes or set(live) - set(inputs.observations):
+            out.missing.append(k)  # a message of this step is not in the recording
+            stale = True
             continue
-        for i in live:
-            for j in live:
-                beliefs[i].apply(observation_of(inputs.observations[j]))
-            beliefs[i].update_bin()
+        if stale:  # after a gap: on from the first step whose state the world published
+            if planner.keeps_memory:
+                out.stopped = (f"{planner.name} keeps a memory from step to step that the recording does not hold: "
+                               f"its decisions after the gap cannot be re-run")
+                break
+            if inputs.state is None or inputs.state.step != k:
+                out.unverified.append(k)
+                continue
+            for i in range(n):
+                beliefs[i], headings[i] = resynced(inputs.state, i, shape, config.bin)
+                last_decided[i] = k - 1
+            stale = False
+        else:
+            for i in live:
+                for j in live:
+                    beliefs[i].apply(observation_of(inputs.observations[j]))
+                beliefs[i].update_bin()
         sched = schedule(positions, seed, k, alive, separation)  # separation None: Algorithm 4's chain
         order = sched.order
         for idx, r in enumerate(order):
@@ -207,7 +231,8 @@ def verify(rec: Recording) -> Verification:
                     out.mismatches.append(f"step {k}: robot {r} resynchronised, but no state was recorded")
                     continue
                 beliefs[r], headings[r] = resynced(inputs.state, r, shape, config.bin)
-                if r in last_decided and inputs.moves[r].seq <= steps[last_decided[r]].moves[r].seq:
+                before = steps[last_decided[r]].moves.get(r) if last_decided.get(r) in steps else None
+                if before is not None and inputs.moves[r].seq <= before.seq:
                     memory[r] = {}  # its messages count from 0 again: a new process, what the planner kept is gone
             last_decided[r] = k
             if separation is not None:

@@ -88,7 +88,9 @@ def key_obs_served(run: str, robot: int | str = "*") -> str:
 
 def key_state_served(run: str) -> str:
     """World -> all: the state the world served through :func:`key_state`, published once per
-    step, so that a recording holds what a resynchronised robot planned on."""
+    step, so that a recording holds what a resynchronised robot planned on; in a recorded run
+    also every few steps and after a recorder came back (swarm.net.world: keyframes, where a
+    verification picks up again after a gap)."""
     return f"{root(run)}/world/served/state"
 
 

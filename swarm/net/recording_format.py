@@ -6,7 +6,12 @@
 * a sample's data is the payload exactly as it travelled (the protocol envelope); a liveliness
   change is ``msgpack({"alive": bool})`` on the token's key;
 * log_time = receive time (ns), publish_time = the Zenoh timestamp (ns) or the envelope's ``t``,
-  sequence = a per-channel counter;
+  sequence = a per-channel counter; a sample the recorder fetched from its publisher's cache
+  (it was published while no recorder ran: a restarted one asks for it) is logged at its
+  publish time, the envelope's ``t``, so that it sorts where it was sent;
+* samples Zenoh reported missed (a gap in a publisher's sequence that its cache no longer held)
+  on topic ``binswarm/<run>/@recorder/missed``, kind ``miss``: ``msgpack({"key": key or "",
+  "missed": count})``;
 * metadata record ``binswarm.run`` (string values: run, version, command, seed, algorithm, map,
   robots, steps, targets, params (JSON), starts (JSON), nonce (hex: every envelope of the run
   carries it), certificates (JSON, role -> PEM, the CA's as "ca": public keys that check each
@@ -35,6 +40,8 @@ MAP_ATTACHMENT = "map.map"
 MAP_MEDIA_TYPE = "text/plain"
 KIND_SAMPLE = "sample"
 KIND_LIVELINESS = "liveliness"
+KIND_MISS = "miss"
+MISSED_TOPIC = "@recorder/missed"  # under the run's root: not a bus key (no one can publish it)
 CHANNEL_KEY = "zenoh.key"
 CHANNEL_KIND = "binswarm.kind"
 
@@ -60,6 +67,20 @@ def liveliness_alive(data: bytes) -> bool | None:
         doc = msgpack.unpackb(data)
         return bool(doc.get("alive"))
     except Exception:  # msgpack raises several types for garbage; a non-map has no .get
+        return None
+
+
+def miss_data(key: str | None, missed: int) -> bytes:
+    """The recorded payload of samples Zenoh reported missed from the publisher of ``key``."""
+    return msgpack.packb({"key": key or "", "missed": int(missed)})
+
+
+def miss_count(data: bytes) -> tuple[str, int] | None:
+    """(key, count) of a recorded miss; None if it does not decode."""
+    try:
+        doc = msgpack.unpackb(data)
+        return str(doc.get("key", "")), int(doc["missed"])
+    except Exception:  # garbage of any shape
         return None
 
 

@@ -537,7 +537,7 @@ class RobotProcess:
 
         def send() -> None:
             for key, msg in msgs:
-                self.bus.publish(key, msg, once=True)
+                self.bus.publish(key, msg)
         if msgs:
             self.hand_on(step, children, send)
 

@@ -4,6 +4,10 @@ Zenoh's default config scouts over UDP multicast and listens on every interface.
 ever does: multicast and gossip scouting are off and every endpoint is explicit, 127.0.0.1
 unless the user passes another. Shared memory is off (it grows the router and leaves files in
 /dev/shm) and the lease is 1 s, so a frozen process is noticed within about a second.
+
+Every publisher is one of zenoh-ext's advanced publishers: it numbers its samples and keeps the
+last ones in a bounded cache (:func:`cache_size`), from which a restarted recorder fetches what
+it missed (swarm.net.recorder).
 """
 
 from __future__ import annotations
@@ -15,11 +19,13 @@ import queue
 import socket
 import threading
 import time
+from collections import OrderedDict
 from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
 import zenoh
+import zenoh.ext as zext
 
 from swarm.net import protocol
 from swarm.net.credentials import Credentials
@@ -49,6 +55,33 @@ def lease_ms() -> int:
     if not text.isdigit() or not 100 <= int(text) <= 60_000:
         raise ValueError(f"{LEASE_ENV}={text!r}: expected a lease in ms, 100 to 60000")
     return int(text)
+
+
+#: A publisher's cache holds about CACHE_BYTES of its latest messages, CACHE_MIN to CACHE_MAX of
+#: them. What a restarted recorder fetches is what its predecessor had not yet written (0.1 s)
+#: and what was sent before the world noticed it gone and waited (swarm.net.world): 32 moves
+#: cover that at the fastest steps (7 ms, 4 robots), and a large token (80 KB on 100x100) costs
+#: no more than a third of a megabyte a key.
+CACHE_BYTES, CACHE_MIN, CACHE_MAX = 1 << 17, 4, 32
+#: The declared publishers a process keeps; the least recently used one goes beyond that. Under
+#: local chains a robot sends a part to each of a few dozen neighbours a step (27 at 128 robots on
+#: 100x100); with 8 kept, declaring and undeclaring them every step stalled that swarm.
+PUBLISHERS_MAX = 64
+
+
+def cache_size(payload_bytes: int) -> int:
+    """Messages a publisher caches, from the size of its first one (:data:`CACHE_BYTES`)."""
+    return max(CACHE_MIN, min(CACHE_MAX, CACHE_BYTES // max(payload_bytes, 1)))
+
+
+def declare_publisher(session: zenoh.Session, key: str, first_payload: int) -> Any:
+    """A reliable, blocking advanced publisher on ``key`` with a cache and sequence numbers (for
+    miss detection; no heartbeats: the recorder does not ask for recovery, see swarm.net.recorder)."""
+    return zext.declare_advanced_publisher(
+        session, key, congestion_control=zenoh.CongestionControl.BLOCK, reliability=zenoh.Reliability.RELIABLE,
+        cache=zext.CacheConfig(cache_size(first_payload),
+                               replies_config=zext.RepliesConfig(congestion_control=zenoh.CongestionControl.BLOCK)),
+        sample_miss_detection=zext.MissDetectionConfig(heartbeat=None, sporadic_heartbeat=None))
 
 
 SCHEMES = ("tcp", "tls")
@@ -237,7 +270,7 @@ class Bus:
         self.inbox: "queue.Queue[Inbound]" = queue.Queue()
         self.drops = DropLog(sender)
         self._handles: list[Any] = []
-        self._publishers: dict[str, Any] = {}
+        self._publishers: OrderedDict[str, Any] = OrderedDict()  # key -> publisher, least recently used first
         self._closed = False
         # what this process received (samples, liveliness changes, query replies), valid or not
         self.rx_bytes = 0
@@ -259,31 +292,31 @@ class Bus:
         with self._rx_lock:
             return self.rx_bytes, self.rx_msgs
 
-    def publish(self, key: str, msg: Any, once: bool = False) -> bytes:
-        """Encode and put ``msg`` on ``key``. A key the process puts on every step has a declared
-        publisher; one it puts on now and then (``once``: a part to this step's neighbour) is put
-        on the session directly, so that no declaration for it travels to the router and stays."""
+    def publish(self, key: str, msg: Any) -> bytes:
+        """Encode and put ``msg`` on ``key``, through the key's advanced publisher (declared on
+        first use, kept while it is among the :data:`PUBLISHERS_MAX` most recently used)."""
         payload = self.encoder.encode(msg)
-        if once:
-            try:
-                self.session.put(key, payload, congestion_control=zenoh.CongestionControl.BLOCK)
-            except zenoh.ZError as e:
-                if not self._closed:
-                    raise
-                log.debug("put after close dropped: %s", e)
-            return payload
-        pub = self._publishers.get(key)
-        if pub is None:
-            pub = self.session.declare_publisher(key, congestion_control=zenoh.CongestionControl.BLOCK,
-                                                 reliability=zenoh.Reliability.RELIABLE)
-            self._publishers[key] = pub
         try:
-            pub.put(payload)
+            self._publisher(key, len(payload)).put(payload)
         except zenoh.ZError as e:  # closing
             if not self._closed:
                 raise
             log.debug("put after close dropped: %s", e)
         return payload
+
+    def _publisher(self, key: str, first_payload: int) -> Any:
+        pub = self._publishers.get(key)
+        if pub is not None:
+            self._publishers.move_to_end(key)
+            return pub
+        pub = self._publishers[key] = declare_publisher(self.session, key, first_payload)
+        if len(self._publishers) > PUBLISHERS_MAX:
+            _, old = self._publishers.popitem(last=False)
+            try:
+                old.undeclare()
+            except zenoh.ZError as e:
+                log.debug("undeclare: %s", e)
+        return pub
 
     def subscribe(self, key: str, expect: type | tuple[type, ...] | None = None,
                   on: Callable[[Inbound], None] | None = None) -> None:

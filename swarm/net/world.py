@@ -50,6 +50,14 @@ PACE_CAP_DEADLINES = 8.0  # ... nor more than this many deadlines (below the sup
 LINGER_S, LINGER_PER_ROBOT_S = 0.2, 0.005  # after the result, before closing: 0.84 s at 128 robots
 CAP_PER_ROBOT_S = 0.1  # ... plus this per robot: the paper's chain has a hop per robot (12.8 s more at 128)
 START_DEADLINES = 8.0  # the first step a world process runs (imports, first decisions, resyncs)
+# How long the steps wait for a recorder that went away (it is being restarted), at most, per
+# absence: a restarted recorder fetches what it missed from the publishers' caches, which are
+# bounded (they would overflow if a loaded machine took long to restart it while the swarm ran
+# on), and the robots exit on the final step.
+RECORDER_WAIT_S = 5.0
+# A recorded run also carries the shared state every KEYFRAME_EVERY steps and right after a
+# recorder came back: where `swarm replay --verify` picks up again after a gap in a recording.
+KEYFRAME_EVERY = 25
 
 
 class WorldError(RuntimeError):
@@ -83,6 +91,9 @@ class WorldProcess:
         self._to_serve: list[tuple[str, P.MoveMsg | P.StateMsg]] = []  # ... not yet published (key, message)
         self.present: set[int] = set()  # robots whose liveliness token is up
         self.roles: set[str] = set()
+        self.recorded = False  # a recorder has been seen
+        self.recorder_wait_s = RECORDER_WAIT_S  # what is left of the wait for this absence of it
+        self.keyframe_due = False  # publish the state at the next step (a recorder came back)
         self.belief = Belief.empty(self.shape, config.bin)
         self.paths = [[(int(r), int(c))] for r, c in scenario.starts]
         self.absent_since: dict[int, int] = {}
@@ -153,6 +164,9 @@ class WorldProcess:
             self.observations, self.state_msg, self.moves = obs, state, {}
             # a reply is served for the step it was read at, at most a step late: older marks go
             self._served = {w for w in self._served if w[0] >= self.step - 1}
+        if self.recorded and (self.keyframe_due or self.step % KEYFRAME_EVERY == 0):
+            self.keyframe_due = False
+            self.serve_once((self.step, -1), P.key_state_served(self.bus.run), state)
 
     def headings(self) -> list[int]:
         """Each robot's heading of its last real move (-1: none yet), for resynchronising robots."""
@@ -171,6 +185,9 @@ class WorldProcess:
     def note_liveliness(self, key: str, alive: bool) -> None:
         role = key.rsplit("/", 1)[-1]
         (self.roles.add if alive else self.roles.discard)(role)
+        if alive and role == "recorder":
+            self.keyframe_due = self.recorded  # back after an absence
+            self.recorded, self.recorder_wait_s = True, RECORDER_WAIT_S
         robot = P.robot_of_role(role)
         if robot is None or not 0 <= robot < self.n:
             return
@@ -196,6 +213,20 @@ class WorldProcess:
             return None
         msg = item.env.msg if item.env else None
         return msg if isinstance(msg, P.MoveMsg) else None
+
+    def wait_for_recorder(self) -> None:
+        """Before a step: if the run's recorder is away (restarting), wait for it, at most
+        :data:`RECORDER_WAIT_S` an absence, so that it can still fetch every step it missed."""
+        if not self.recorded or "recorder" in self.roles or self.recorder_wait_s <= 0:
+            return
+        log.warning("step %d: waiting for the recorder to come back", self.step)
+        start = time.monotonic()
+        deadline = start + self.recorder_wait_s
+        while "recorder" not in self.roles and time.monotonic() < deadline:
+            self.drain(0.02)
+        if "recorder" not in self.roles:
+            self.recorder_wait_s = 0.0
+            log.warning("step %d: the recorder is still away: going on without it", self.step)
 
     def wait_for_robots(self) -> None:
         deadline = time.monotonic() + self.start_timeout_s
@@ -330,6 +361,7 @@ class WorldProcess:
         refused: list[tuple[int, str]] = []
         while True:
             final = self.step >= self.scenario.steps
+            self.wait_for_recorder()
             t_step = time.perf_counter()
             self.publish_step(final, refused)
             if final:

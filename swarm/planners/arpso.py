@@ -229,6 +229,7 @@ class ArpsoPlanner(Planner):
     """One particle per robot: fitness, bests and velocity as in the module docstring."""
 
     name = "arpso"
+    keeps_memory = True
 
     def __init__(self, config=None) -> None:
         super().__init__(config)

@@ -78,6 +78,9 @@ class Planner(ABC):
     #: True for planners that are handed the ground truth before the run (:meth:`bind_ground_truth`);
     #: they must also set ``distributed = False``.
     reads_ground_truth: ClassVar[bool] = False
+    #: True for planners that keep what they decided in ``ctx.memory`` from step to step (a
+    #: recording does not hold it: its decisions can be re-run only from the run's start).
+    keeps_memory: ClassVar[bool] = False
 
     def __init__(self, config: PlannerConfig | None = None) -> None:
         self.config = config or PlannerConfig()

@@ -330,6 +330,7 @@ def target_of(plan: RoutePlan, robot: int, nxt: int, grid: BeliefGrid, reach: La
 
 class BinswarmPlanner(Planner):
     name = "binswarm"
+    keeps_memory = True
     reads_budget = True  # budget mode trims the routes (the bench runs it with the paper's budget too)
     step_deadline_s = 2.0  # a re-planning decision in budget mode is the slowest; more under load
 

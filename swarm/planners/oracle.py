@@ -151,6 +151,7 @@ def build_plan(obstacles: np.ndarray, starts: np.ndarray, seed: int, budget: int
 
 class OraclePlanner(Planner):
     name = "oracle"
+    keeps_memory = True
     distributed = False  # it reads the ground truth
     reads_ground_truth = True
     reads_budget = True  # its plan depends on the step budget (the bench runs it with the paper's)

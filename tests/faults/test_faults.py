@@ -156,20 +156,40 @@ def test_world_restart(swarm_runner, clean):
     assert "restarting it from its snapshot" in err
 
 
-def test_recorder_restart(swarm_runner):
-    """Long enough (250 steps of 40x40) for the new recorder to start while the run goes on."""
+@pytest.mark.parametrize("step", [40, 248])
+def test_recorder_restart_loses_nothing(swarm_runner, tmp_path, step):
+    """Long enough (250 steps of 40x40) for the new recorder to start while the run goes on: it
+    fetches from the publishers' caches what was sent while none ran, and the two segments read
+    as one whole run. Killed two steps before the end, the world waits for the new one before its
+    final step: the robots, which exit on it, are still there to be asked."""
+    from tools.export import export_foxglove
+
     scenario = ["--map", "random:40x40:seed=4", "--robots", "4", "--seed", "3", "--steps", "250", "--deadline", "4"]
     mcap = swarm_runner.tmp / "rec.mcap"
-    code, _, err, doc = swarm_runner.launch(*scenario, "--record", str(mcap), "--fault", "kill:recorder@40",
+    code, _, err, doc = swarm_runner.launch(*scenario, "--record", str(mcap), "--fault", f"kill:recorder@{step}",
                                             timeout=90)
     assert code == 0, err[-3000:]
-    assert "new segment" in err
+    assert "new segment" in err and "waiting for the recorder" in err
     rec = read_recording(mcap)
     assert rec.segments == 2 and rec.truncated  # the first segment was cut by the kill
+    assert rec.refetched > 0  # the new recorder fetched again what the first one had written
     a = analyse_file(mcap)  # the pieces read as one run
-    assert a.doc["steps"] == 250 and a.doc["coverage"] == doc["coverage"]
-    assert 0 < a.doc["gaps"]  # what was lost while no recorder ran is reported, not hidden
+    assert a.doc["steps"] == 250 and a.doc["coverage"] == doc["coverage"] and a.doc["finished"]
+    assert a.doc["gaps"] == 0 and a.doc["duplicates"] == 0 and a.doc["missed_reported"] == 0
+    v = verify(read_recording(mcap))
+    assert v.ok and v.decisions == 4 * 250 and not v.skipped and v.unverified_tail is None
+    out = tmp_path / "fox.mcap"
+    export_foxglove(mcap, out)
+    steps = {m.log_time for m in _foxglove_messages(out, "/robots")}
+    assert len(steps) == 251  # every step of the run, across the segments
     assert doc == swarm_runner.sim(*scenario[:-2])  # the recorder is not part of the decisions
+
+
+def _foxglove_messages(path, topic: str) -> list:
+    from mcap.reader import make_reader
+
+    with open(path, "rb") as f:
+        return [m for _, _, m in make_reader(f).iter_messages(topics=[topic])]
 
 
 @pytest.mark.parametrize("spec", ["drop:vbin:0.3", "delay:vbin:400"])

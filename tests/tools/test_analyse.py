@@ -98,7 +98,8 @@ def test_message_counts(analysed):
     assert all(m["bytes"] > 0 and m["invalid"] == 0 for m in msgs.values())
     totals = doc["message_totals"]
     assert totals["count"] == sum(kinds.values()) and totals["invalid"] == 0
-    assert doc["senders"]["world"]["count"] == 62  # 31 steps, 30 observation digests, done
+    # 31 steps, 30 observation digests, done, and the state at steps 0 and 25 (keyframes)
+    assert doc["senders"]["world"]["count"] == 64 and kinds["state"] == 2
 
 
 def test_timing(analysed):
@@ -137,11 +138,14 @@ def test_default_heatmap_steps(recorded_run, tmp_path):
 
 
 def torn_in_last_chunk(src: Path, dst: Path) -> Path:
-    """A copy of the recording ``src`` cut in the middle of its last chunk (a recorder killed
-    while it wrote it; it closes a chunk every 0.5 s or 200 messages)."""
+    """A copy of the recording ``src`` cut in the middle of the chunk that holds its final step
+    event (a recorder killed while it wrote it; it closes a chunk every 0.1 s or 200 messages)."""
+    final = max(r.log_time for r, env in read_recording(src).envelopes()
+                if isinstance(env.msg, P.StepMsg) and env.msg.final)
     with open(src, "rb") as f:
-        last = max(make_reader(f).get_summary().chunk_indexes, key=lambda c: c.chunk_start_offset)
-    dst.write_bytes(src.read_bytes()[: last.chunk_start_offset + last.chunk_length // 2])
+        chunk = next(c for c in make_reader(f).get_summary().chunk_indexes
+                     if c.message_start_time <= final <= c.message_end_time)
+    dst.write_bytes(src.read_bytes()[: chunk.chunk_start_offset + chunk.chunk_length // 2])
     return dst
 
 

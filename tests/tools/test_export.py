@@ -332,7 +332,7 @@ def test_refusals_and_deaths_become_events_and_deletions():
              P.StepMsg(2, [(0, 1), (2, 2)], [True, False], 0.6, final=True)]
 
     class Rec:
-        run, meta, truncated, path = "x", {}, False, Path("x.mcap")
+        run, meta, truncated, tail_torn, path = "x", {}, False, False, Path("x.mcap")
 
         def params(self):
             return {}
@@ -418,7 +418,7 @@ def test_a_dead_binswarm_robot_loses_its_route_too():
              P.StepMsg(1, [(0, 1), (2, 2)], [True, False], 0.6, final=True)]
 
     class Rec:
-        run, meta, truncated, path = "x", {}, False, Path("x.mcap")
+        run, meta, truncated, tail_torn, path = "x", {}, False, False, Path("x.mcap")
 
         def params(self):
             return {}
@@ -523,7 +523,9 @@ DATA = Path(__file__).parent / "data"
 PINNED = {
     "proposed": "014a8472541d0ed7b1606aba15b005fce296ff41c5c6799abac011519d730762",
     "binswarm": "c0607e281d1172f522befa8ca35aff4c35ae4fb6e67e5c4e9e11b8c15c19434f",
-    "segments": "4a06bf9521450656138bc47316deb8940284ad5d033c82a5ea30bc1b82560918",
+    # all 41 steps: the 16 of the gap drawn where the run result puts the robots (before, steps 0-4);
+    # not "truncated": its torn first segment is joined over, the second one ends the run whole
+    "segments": "b36c58a192152a27f60e7b26c83cb51621d7e4d55c5989250e002335b7948cf1",
 }
 
 
@@ -551,3 +553,21 @@ def test_the_export_of_a_pinned_recording_is_unchanged(name, tmp_path, monkeypat
     out = tmp_path / "foxglove.mcap"
     summary = X.export_foxglove(f"{name}.mcap", out)
     assert export_digest(out) == PINNED[name], summary.line()
+
+
+def test_export_goes_on_past_a_gap(recorded_run):
+    """Steps 10-12 lost from the recording: the export still has every step, the robots of the
+    lost ones where the run result says they were."""
+    from tests.tools.test_replay import without_steps
+    from tools.export import steps_across_gaps
+    from tools.recording import RunIndex
+
+    path, result = recorded_run
+    rec = without_steps(read_recording(path), range(10, 13))
+    steps = steps_across_gaps(RunIndex.of(rec), (20, 20), 4)
+    assert len(steps) == 31 and [ev.msg.step for ev in steps] == list(range(31))
+    assert [k for k, ev in enumerate(steps) if ev.seq < 0] == [10, 11, 12]  # rebuilt
+    for k in (10, 11, 12):
+        assert [list(c) for c in steps[k].msg.positions] == [r["path"][k] for r in result["robots"]]
+    times = [ev.log_time for ev in steps]
+    assert times == sorted(times)

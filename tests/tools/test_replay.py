@@ -174,14 +174,17 @@ def test_bad_files_are_one_line(tmp_path, capsys):
 #: the verdicts on the recordings in tests/tools/data (a proposed run, a binswarm run, a run in
 #: two segments whose recorder was killed), pinned: (decisions, tokens, skipped, first step of the
 #: unverified tail)
-PINNED = {"proposed": (60, 40, [], None), "binswarm": (60, 40, [], None), "segments": (12, 8, [], 4)}
+# (decisions, tokens, gone around, unverified tail, steps not recorded whole, steps after them not
+# verifiable): the segments' recording, made before the keyframes, holds no state after its gap
+PINNED = {"proposed": (60, 40, [], None, [], []), "binswarm": (60, 40, [], None, [], []),
+          "segments": (12, 8, [], None, list(range(4, 22)), list(range(22, 40)))}
 
 
 @pytest.mark.parametrize("name", sorted(PINNED))
 def test_the_verdict_on_a_pinned_recording_is_unchanged(name):
     v = verify(load(Path(__file__).parent / "data" / f"{name}.mcap"))
     assert v.ok and not v.mismatches
-    assert (v.decisions, v.tokens, v.skipped, v.unverified_tail) == PINNED[name]
+    assert (v.decisions, v.tokens, v.skipped, v.unverified_tail, v.missing, v.unverified) == PINNED[name]
 
 
 def test_a_run_stopped_inside_a_step_verifies_up_to_it(recorded_run, tmp_path, capsys):
@@ -191,12 +194,57 @@ def test_a_run_stopped_inside_a_step_verifies_up_to_it(recorded_run, tmp_path, c
     rec = read_recording(path)
     step10 = next(i for i, r in enumerate(rec.records) if r.topic == P.key_step(rec.run)
                   and P.unpack_envelope(r.data)["body"]["step"] == 10)
-    moves = [r for r in rec.records[step10 + 1:] if r.topic.endswith("/move")
-             and P.unpack_envelope(r.data)["body"]["step"] == 10][:2]
+    second_move = [i for i, r in enumerate(rec.records) if i > step10 and r.topic.endswith("/move")
+                   and P.unpack_envelope(r.data)["body"]["step"] == 10][1]
     sink = McapSink(tmp_path / "stopped.mcap", rec.meta, rec.map_text)
-    for r in [*rec.records[:step10 + 1], *moves]:
+    for r in rec.records[:second_move + 1]:  # what was recorded until the run stopped
         sink.write(Sample(r.topic, r.kind, r.data, r.publish_time, r.log_time), sequence=r.sequence)
     sink.finish()
     assert main(["replay", str(tmp_path / "stopped.mcap"), "--verify"]) == 0
     out = capsys.readouterr().out
     assert "all match" in out and "stops inside step 10" in out and "40 decisions" in out
+
+
+def without_steps(rec, lost: range):
+    """The recording as if every message of the steps in ``lost`` had never been recorded (a gap
+    no cache filled)."""
+    import dataclasses
+
+    keep = []
+    for r in rec.records:
+        try:
+            env = P.unpack_envelope(r.data)
+        except P.ProtocolError:
+            keep.append(r)
+            continue
+        body = env.get("body")
+        step = body.get("step") if isinstance(body, dict) else None
+        if not (isinstance(step, int) and step in lost):
+            keep.append(r)
+    assert len(keep) < len(rec.records)
+    return dataclasses.replace(rec, records=keep)
+
+
+def test_verify_goes_on_past_a_gap_from_the_next_recorded_state(recorded_run, capsys):
+    """Steps 10-12 lost: the steps a message of which may be missing (the senders' sequences have
+    holes from their last message of step 9 to their first of step 13) and those up to the world's
+    next keyframe (step 25: it publishes the shared state every 25 steps of a recorded run) are
+    reported; every other decision re-runs."""
+    path, _ = recorded_run
+    rec = without_steps(read_recording(path), range(10, 13))
+    v = verify(rec)
+    assert v.ok, v.mismatches[:3]
+    assert v.missing == [9, 10, 11, 12, 13] and v.unverified == list(range(14, 25)) and v.stopped is None
+    assert v.decisions == 4 * (9 + 5)  # steps 0-8 and 25-29
+    assert main(["replay", str(path), "--verify"]) == 0  # the whole recording: every step
+    capsys.readouterr()
+
+
+def test_verify_of_a_planner_with_a_memory_stops_at_a_gap():
+    """binswarm keeps its plan in the planner memory, which no recording holds: past a gap its
+    decisions cannot be re-run, and verify says so instead of failing them."""
+    rec = without_steps(load(Path(__file__).parent / "data" / "binswarm.mcap"), range(8, 10))
+    v = verify(rec)
+    assert v.ok and not v.mismatches and v.missing and v.missing[0] == 7
+    assert v.stopped is not None and "binswarm keeps a memory" in v.stopped
+    assert v.decisions == 3 * 7  # steps 0-6

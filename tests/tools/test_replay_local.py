@@ -134,10 +134,24 @@ def test_a_forged_move_fails(local_run, tmp_path, capsys):
 def test_a_missing_part_or_a_false_go_around_fails(local_run, tmp_path, capsys):
     path, _ = local_run
     pick, hit = first_part(9, with_patch=False)
+
+    def never_sent(r, env):  # the part is not sent at all: its sender's later messages count on without it
+        if not hit:
+            return "drop" if pick(r, env) else None
+        if env.get("sender") == f"robot{hit['robot']}":
+            env["seq"] -= 1
+            return env
+        return None
+
     lost = tmp_path / "lost.mcap"
-    assert rewritten(path, lost, lambda r, env: "drop" if pick(r, env) else None) == 1
+    assert rewritten(path, lost, never_sent) > 1
     assert main(["replay", str(lost), "--verify"]) == 1
     assert f"step 9: no part recorded from robot(s) [{hit['robot']}] for robot {hit['to']}" in capsys.readouterr().out
+    gap = tmp_path / "gap.mcap"  # a part sent but not recorded (a hole in its sender's sequence): a gap, not a fault
+    pick, hit = first_part(9, with_patch=False)
+    assert rewritten(path, gap, lambda r, env: "drop" if pick(r, env) else None) == 1
+    assert main(["replay", str(gap), "--verify"]) == 0
+    assert "not recorded whole" in capsys.readouterr().out
 
     def stranger(r, env):  # robot 0 claims at step 4 to have gone around a robot that is not its parent
         if not r.topic.endswith("/robot/0/move") or env["body"]["step"] != 4:

@@ -7,7 +7,7 @@ import argparse
 from swarm.net.commands import endpoints
 from swarm.planners.config import OptionError
 from tools import replay
-from tools.recording import RecordingError
+from tools.recording import RecordingError, step_ranges
 
 
 def run(args: argparse.Namespace) -> int:
@@ -38,6 +38,13 @@ def verify(file: str, rec) -> int:
                else "nothing to verify (no complete step recorded)")
     tail = "" if v.unverified_tail is None else (f" (the recording stops inside step {v.unverified_tail}: "
                                                  f"steps from {v.unverified_tail} on not recorded whole, not verified)")
+    if v.missing:
+        tail += f"; steps {step_ranges(v.missing)} are not recorded whole: not verified"
+        if v.stopped:
+            tail += f", nor any after them ({v.stopped})"
+        elif v.unverified:
+            tail += (f", nor {step_ranges(v.unverified)} after them (the next step with the shared state recorded "
+                     "is where it goes on)")
     n_skip = len(v.skipped)
     skipped = f" ({n_skip} turn{'s' if n_skip != 1 else ''} of robots that made no move gone around)" if n_skip else ""
     handed = f"{v.parts} parts" if v.parts else f"{v.tokens} tokens"  # local chains hand on parts

@@ -25,13 +25,18 @@ def test_default_deny_and_each_role_puts_only_on_its_own_keys():
     for k in range(3):
         assert keys_for(acl, f"robot{k}", "put") == {f"{P.root(RUN)}/robot/{k}/**"}
         assert keys_for(acl, f"robot{k}", "liveliness_token") == {P.key_alive(RUN, f"robot{k}")}
-        assert keys_for(acl, f"robot{k}", "declare_queryable") == {P.key_held(RUN, k)}
-        assert keys_for(acl, f"robot{k}", "reply") == {P.key_held(RUN, k)}
+        own = f"{P.root(RUN)}/robot/{k}/**"
+        # its held queryable, and its publishers' caches (which answer on the keys it puts on)
+        assert keys_for(acl, f"robot{k}", "declare_queryable") == {P.key_held(RUN, k), f"{own}/@adv/**"}
+        assert keys_for(acl, f"robot{k}", "reply") == {P.key_held(RUN, k), own}
     assert keys_for(acl, "world", "put") == {f"{P.root(RUN)}/world/**"}
     assert keys_for(acl, "world", "liveliness_token") == {P.key_alive(RUN, "world")}
     for cn in ("recorder", "rogue", "viewer"):  # they only subscribe
-        assert keys_for(acl, cn, "put") == set() and keys_for(acl, cn, "query") == set()
+        assert keys_for(acl, cn, "put") == set()
         assert keys_for(acl, cn, "declare_subscriber") == {f"{P.root(RUN)}/**"}
+    assert keys_for(acl, "rogue", "query") == keys_for(acl, "viewer", "query") == set()
+    # the recorder asks the publishers' caches (and nothing else) for what it missed
+    assert keys_for(acl, "recorder", "query") == {f"{P.root(RUN)}/**/@adv/**"}
     assert keys_for(acl, "recorder", "liveliness_token") == {P.key_alive(RUN, "recorder")}
     assert keys_for(acl, "rogue", "liveliness_token") == set()
     assert grants(acl, "robot3") == [] and grants(acl, "stranger") == []  # not in this run: nothing
@@ -41,6 +46,6 @@ def test_a_relay_passes_its_robots_and_trusts_only_its_upstream():
     acl = access_control("*", 2, upstream="supervisor")
     assert keys_for(acl, "router", "put") == {"binswarm/*/robot/*/**"}
     assert keys_for(acl, "router", "liveliness_token") == {P.key_alive("*", "robot$*")}
-    assert keys_for(acl, "supervisor", "put") == {"binswarm/*/**"}
+    assert keys_for(acl, "supervisor", "put") == {"binswarm/*/**", "binswarm/*/**/@adv/**"}
     assert keys_for(acl, "robot1", "put") == {"binswarm/*/robot/1/**"}
     assert "supervisor" not in {cn for s in access_control(RUN, 2)["subjects"] for cn in s["cert_common_names"]}

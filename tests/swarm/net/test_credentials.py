@@ -147,3 +147,46 @@ def test_the_acl_holds_each_role_to_its_own_keys(router, ca_dir):
         t.undeclare()
     insider.close()
     observer.close()
+
+
+def test_only_the_recorder_fetches_from_the_publishers_caches(router, ca_dir):
+    """A recorder that joins late gets what robot 3 published before (its publisher's cache);
+    any other member asking the caches the same way is refused by the router."""
+    from swarm.net.recorder import RecorderProcess
+    from swarm.net.transport import declare_publisher
+
+    authority = Authority.load(ca_dir)
+    for role in ("recorder", "rogue"):
+        authority.issue(role).write(ca_dir)
+    run = "r"
+    robot = open_session("client", connect=[router], creds=Credentials.of(ca_dir, "robot3"))
+    pub = declare_publisher(robot, P.key_move(run, 3), 100)
+    encoder = P.Encoder(run, "robot3")
+    sent = [encoder.encode(P.EndMsg("stopped")) for _ in range(11)]  # any envelope: it carries its send time
+    for payload in sent[:10]:
+        pub.put(payload)
+    sessions = {role: open_session("client", connect=[router], creds=Credentials.of(ca_dir, role))
+                for role in ("recorder", "rogue", "robot1")}
+    listeners = {role: RecorderProcess(s, run) for role, s in sessions.items()}
+    for rec in listeners.values():
+        rec.listen()
+    deadline = time.monotonic() + 3
+    while listeners["recorder"].inbox.qsize() < 10 and time.monotonic() < deadline:
+        time.sleep(0.05)
+    time.sleep(0.3)
+
+    def moves(rec: RecorderProcess) -> list[bytes]:
+        out = []
+        while not rec.inbox.empty():
+            s = rec.inbox.get_nowait()
+            if s.key == P.key_move(run, 3):
+                out.append(s.data)
+        return out
+    assert moves(listeners["recorder"]) == sent[:10]
+    assert listeners["recorder"].recovered == 10  # logged at their publish time, not at their late arrival
+    assert moves(listeners["rogue"]) == [] and moves(listeners["robot1"]) == []
+    pub.put(sent[10])  # what is put from now on reaches every member that subscribes
+    time.sleep(0.3)
+    assert all(moves(rec) == [sent[10]] for rec in listeners.values())
+    for s in (*sessions.values(), robot):
+        s.close()

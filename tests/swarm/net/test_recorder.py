@@ -79,7 +79,7 @@ def test_only_the_runs_own_result_ends_the_recording():
     """A rogue's garbage, or a spoof without the run's nonce, on the done key must not stop the
     recorder early."""
     run, nonce = "rec-run", b"8 bytes!"
-    rec = RecorderProcess(None, run, None, nonce)
+    rec = RecorderProcess(None, run, nonce)
     key = P.key_done(run)
     sample = lambda data: Sample(key, KIND_SAMPLE, data, 1, 1)  # noqa: E731
     done = P.DoneMsg({"steps": 3})
@@ -88,7 +88,7 @@ def test_only_the_runs_own_result_ends_the_recording():
     assert not rec.is_done(sample(P.Encoder(run, "world", nonce=b"another!").encode(done)))  # another run's
     assert not rec.is_done(sample(b"\xc1garbage"))
     assert not rec.is_done(sample(P.Encoder(run, "world", nonce=nonce).encode(P.StepMsg(0, [(0, 0)], [True], 0.0))))
-    assert RecorderProcess(None, run, None).is_done(sample(P.Encoder(run, "world").encode(done)))  # no nonce known
+    assert RecorderProcess(None, run).is_done(sample(P.Encoder(run, "world").encode(done)))  # no nonce known
 
 
 def test_layout_helpers(tmp_path):

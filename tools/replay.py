@@ -22,6 +22,10 @@
   served them); the move, and every part it sent to a child (VBIN patch bit for bit), must match
   what the core gives. A part missing for a parent it did not go around, a parent gone around
   that is not one, or a part sent to a robot that is not a child, is a mismatch.
+* A gap (a step not recorded, a hole in a sender's sequence: a message the recording lacks) is
+  not a mismatch: its steps are listed, and verification goes on from the next step whose
+  shared state the world published (swarm.net.world's keyframes), on that state; a planner that
+  keeps a memory from step to step (``Planner.keeps_memory``) stops there instead.
 """
 
 from __future__ import annotations

@@ -21,6 +21,7 @@ from tools.bench.rows import MAP_SEED_BASE
 
 EXIT_USAGE = 2
 EXIT_FAILURE = 1
+EXIT_STOPPED = 130  # Ctrl-C or SIGTERM
 GIVEN = "bench_given"  # the Namespace attribute listing the mode options given: {option: its modes}
 
 TABLES, TIMING, SWARM, FAULTS, SIGHT = "tables", "timing", "swarm", "faults", "sight"
@@ -143,10 +144,19 @@ def run(args: argparse.Namespace) -> int:
     from tools.bench import chains, faults, sight, swarm, tables, timing
 
     args = _complete(args)
+    stopped: tuple[type[BaseException], ...] = (KeyboardInterrupt,)
     try:
         mode = mode_of(args)
+        if mode in (SWARM, FAULTS):  # real swarms: SIGTERM, like Ctrl-C, stops their processes first
+            from swarm.net.supervisor import Terminated, install_signal_handlers
+
+            install_signal_handlers()
+            stopped = (KeyboardInterrupt, Terminated)
         return {TABLES: tables.run, TIMING: timing.run, SWARM: swarm.run, FAULTS: faults.run,
                 SIGHT: sight.run, CHAINS: chains.run}[mode](args)
+    except stopped as e:
+        print(f"swarm bench: stopped ({str(e) or 'SIGINT'}); every process it started has ended", file=sys.stderr)
+        return EXIT_STOPPED
     except OptionError as e:
         print(f"swarm bench: error: {e}", file=sys.stderr)
         return EXIT_USAGE

@@ -85,3 +85,58 @@ def test_swarm_bench_recordings_are_whole_runs(tmp_path, capsys):
     assert rec.meta["algorithm"] == "proposed" and rec.meta["robots"] == "2"
     v = verify(rec)
     assert v.ok and v.decisions == 2 * 4
+
+
+def _children(pid: int) -> list[int]:
+    """The processes whose parent is ``pid`` (from /proc)."""
+    import os
+
+    out = []
+    for d in os.listdir("/proc"):
+        if d.isdigit():
+            try:
+                stat = open(f"/proc/{d}/stat").read()
+            except OSError:
+                continue
+            if int(stat.rsplit(")", 1)[1].split()[1]) == pid:
+                out.append(int(d))
+    return out
+
+
+def test_sigterm_stops_a_bench_swarm_and_every_process_it_started(tmp_path):
+    """Like `swarm launch`, a swarm bench that gets SIGTERM mid-run stops its robots, world and
+    router first, then exits 130 with one line (it used to die at once and leave them running)."""
+    import os
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    started: list[int] = []
+    bench = subprocess.Popen([sys.executable, "-m", "swarm.cli", "bench", "--swarm", "--swarm-robots", "3",
+                              "--swarm-steps", "3000", "--swarm-security", "off", "--swarm-map", "random:20x20:seed=2",
+                              "--out", str(tmp_path)], stderr=subprocess.PIPE, text=True)
+    try:
+        deadline = time.monotonic() + 60
+        while len(_children(bench.pid)) < 4 and time.monotonic() < deadline:  # the world and 3 robots
+            time.sleep(0.2)
+        started = _children(bench.pid)
+        assert len(started) >= 4
+        time.sleep(1.0)
+        t0 = time.monotonic()
+        bench.send_signal(signal.SIGTERM)
+        _, err = bench.communicate(timeout=15)
+        assert time.monotonic() - t0 < 5
+        assert bench.returncode == 130 and "swarm bench: stopped (SIGTERM)" in err and "Traceback" not in err
+        time.sleep(0.5)
+        assert not [p for p in started if os.path.exists(f"/proc/{p}") and
+                    open(f"/proc/{p}/stat").read().rsplit(")", 1)[1].split()[0] != "Z"]
+    finally:  # whatever went wrong, nothing it started stays (by PID: the children it had)
+        for p in set(started) | (set(_children(bench.pid)) if bench.poll() is None else set()):
+            try:
+                os.kill(p, signal.SIGKILL)
+            except ProcessLookupError:
+                pass
+        if bench.poll() is None:
+            bench.kill()
+            bench.wait()

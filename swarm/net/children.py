@@ -115,6 +115,7 @@ class StderrRelay:
         self.open = 0  # read ends not at EOF yet
         self.closing = False
         self.writing = False  # the writer is in a write (that may block)
+        self.line_open = False  # what was queued last did not end its line (the progress display)
         self.reader = threading.Thread(target=self._read, name="stderr-relay-in", daemon=True)
         self.writer = threading.Thread(target=self._write, name="stderr-relay-out", daemon=True)
         self.reader.start()
@@ -129,7 +130,15 @@ class StderrRelay:
         return w
 
     def put(self, data: bytes) -> None:
+        """Queue ``data`` for our stderr; a line that follows the progress display (a ``\r`` line
+        with no newline yet) starts on a line of its own."""
         with self.cv:
+            if data.startswith(b"\r"):
+                self.line_open = not data.endswith(b"\n")
+            else:
+                if self.line_open and not data.startswith(b"\n"):
+                    data = b"\n" + data
+                self.line_open = False
             self.chunks.append(data)
             self.size += len(data)
             while self.size > RELAY_MAX_BYTES and len(self.chunks) > 1:

@@ -32,7 +32,7 @@ from swarm.planners import DecisionContext, make_planner, take_turn
 from swarm.planners.config import config_from_dict
 from swarm.core.rng import Purpose, rng_for
 from swarm.net.credentials import Credentials
-from swarm.net.transport import Bus, ConnectError, Inbound, join
+from swarm.net.transport import RECORDER_SETTLE_S, RECORDER_WAIT_S, Bus, ConnectError, Inbound, join
 
 log = logging.getLogger(__name__)
 
@@ -541,6 +541,19 @@ class RobotProcess:
         if msgs:
             self.hand_on(step, children, send)
 
+    def wait_for_recorder(self) -> None:
+        """At the run's end: a recorder that went away (it is being restarted) fetches this robot's
+        last messages from its caches, which go with its process; so wait for it, at most
+        :data:`~swarm.net.transport.RECORDER_WAIT_S`, and a moment more once it is back."""
+        if "recorder" not in self.mail.left:
+            return
+        log.warning("robot %d: waiting for the recorder to come back before leaving", self.robot)
+        deadline = time.monotonic() + RECORDER_WAIT_S
+        while "recorder" not in self.mail.present and time.monotonic() < deadline:
+            self.take_one(0.05)
+        if "recorder" in self.mail.present:
+            time.sleep(RECORDER_SETTLE_S)
+
     # -- the run ---------------------------------------------------------------------------
     def run(self) -> int:
         run = self.bus.run
@@ -581,6 +594,7 @@ class RobotProcess:
             if ev is True:  # the world restarted and asks again for a step we decided: resend
                 continue
             if isinstance(ev, P.DoneMsg) or ev.final:
+                self.wait_for_recorder()
                 return 0
             k = ev.step
             self.steps_seen += 1

@@ -52,8 +52,8 @@ from world.scenario import Scenario
 from swarm.net.children import KILL_WAIT_S, RELAY_FLUSH_S, Child, StderrRelay, wait_exit
 from swarm.net.acl import access_control
 from swarm.net.credentials import Authority, Credentials, private_dir
-from swarm.net.transport import (LEASE_ENV, Bus, ConnectError, free_port, lease_for, loopback, open_session,
-                                 parse_endpoint)
+from swarm.net.transport import (LEASE_ENV, RECORDER_WAIT_S, Bus, ConnectError, free_port, lease_for, loopback,
+                                 open_session, parse_endpoint)
 
 log = logging.getLogger(__name__)
 
@@ -266,19 +266,24 @@ class Supervisor:
         SIGKILL what is left after ``grace``; in parallel, so that it takes ``grace`` at most
         (plus the reaping of what was killed) however many children there are.
 
-        After a finished run the recorder goes last and is first given the chance to finish on its
-        own (it stops after the run's done message), so the file ends with everything the run said;
-        otherwise it is stopped with the others.
+        After a finished run the recorder goes first and is given the chance to finish on its own
+        (it stops once it has the run's done message) while the others are still there: a recorder
+        that died near the end is restarted for it, and fetches the last steps from their caches
+        (they wait for it, swarm.net.transport.RECORDER_WAIT_S). So the file ends with everything
+        the run said. Otherwise it is stopped with the others.
         """
         self._conts.clear()
-        recorder = [c for c in self.children if c.role == "recorder"]
-        others = [c for c in self.children if c.role != "recorder"]
         if self.final_seen and self._outcome == 0:
-            self._stop(others, grace)
-            wait_exit(recorder, grace)
-            self._stop(recorder, grace)
+            recorders = [c for c in self.children if c.role == "recorder"]
+            if recorders and recorders[-1].poll() not in (None, 0, EXIT_CANNOT_WRITE):
+                self.note(f"recorder exited (code {recorders[-1].poll()}) at the end: restarting it for the last steps")
+                self.spawn_recorder()
+                recorders = [c for c in self.children if c.role == "recorder"]
+            wait_exit(recorders, RECORDER_WAIT_S + grace)
+            self._stop([c for c in self.children if c.role != "recorder"], grace)
+            self._stop(recorders, grace)
         else:
-            self._stop(others + recorder, grace)
+            self._stop(self.children, grace)
 
     def _stop(self, children: list[Child], grace: float) -> None:
         live = [c for c in children if c.poll() is None]

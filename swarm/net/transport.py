@@ -67,6 +67,13 @@ CACHE_BYTES, CACHE_MIN, CACHE_MAX = 1 << 17, 4, 32
 #: local chains a robot sends a part to each of a few dozen neighbours a step (27 at 128 robots on
 #: 100x100); with 8 kept, declaring and undeclaring them every step stalled that swarm.
 PUBLISHERS_MAX = 64
+#: How long a process waits, at most, for a recorder that went away (it is being restarted) while
+#: it still holds in its caches what that recorder missed: the world before each step, the world
+#: and the robots before they exit at the run's end.
+RECORDER_WAIT_S = 5.0
+#: ... and once the recorder is back, how long it stays: the recorder's history query reached it
+#: before the recorder's liveliness token did, and its replies must leave before the session closes.
+RECORDER_SETTLE_S = 0.3
 
 
 def cache_size(payload_bytes: int) -> int:

@@ -37,7 +37,7 @@ from swarm.planners.config import PlannerConfig, config_to_dict
 from swarm.core.result import RunResult
 from world.scenario import Scenario
 from swarm.net.credentials import Credentials
-from swarm.net.transport import Bus, ConnectError, join
+from swarm.net.transport import RECORDER_SETTLE_S, RECORDER_WAIT_S, Bus, ConnectError, join
 from world.model import World
 
 log = logging.getLogger(__name__)
@@ -50,11 +50,6 @@ PACE_CAP_DEADLINES = 8.0  # ... nor more than this many deadlines (below the sup
 LINGER_S, LINGER_PER_ROBOT_S = 0.2, 0.005  # after the result, before closing: 0.84 s at 128 robots
 CAP_PER_ROBOT_S = 0.1  # ... plus this per robot: the paper's chain has a hop per robot (12.8 s more at 128)
 START_DEADLINES = 8.0  # the first step a world process runs (imports, first decisions, resyncs)
-# How long the steps wait for a recorder that went away (it is being restarted), at most, per
-# absence: a restarted recorder fetches what it missed from the publishers' caches, which are
-# bounded (they would overflow if a loaded machine took long to restart it while the swarm ran
-# on), and the robots exit on the final step.
-RECORDER_WAIT_S = 5.0
 # A recorded run also carries the shared state every KEYFRAME_EVERY steps and right after a
 # recorder came back: where `swarm replay --verify` picks up again after a gap in a recording.
 KEYFRAME_EVERY = 25
@@ -214,11 +209,13 @@ class WorldProcess:
         msg = item.env.msg if item.env else None
         return msg if isinstance(msg, P.MoveMsg) else None
 
-    def wait_for_recorder(self) -> None:
-        """Before a step: if the run's recorder is away (restarting), wait for it, at most
-        :data:`RECORDER_WAIT_S` an absence, so that it can still fetch every step it missed."""
+    def wait_for_recorder(self) -> bool:
+        """If the run's recorder is away (restarting), wait for it, at most
+        :data:`~swarm.net.transport.RECORDER_WAIT_S` an absence, so that it can still fetch every
+        step it missed (before a step, and before the world exits). Whether it waited and the
+        recorder came back."""
         if not self.recorded or "recorder" in self.roles or self.recorder_wait_s <= 0:
-            return
+            return False
         log.warning("step %d: waiting for the recorder to come back", self.step)
         start = time.monotonic()
         deadline = start + self.recorder_wait_s
@@ -227,6 +224,8 @@ class WorldProcess:
         if "recorder" not in self.roles:
             self.recorder_wait_s = 0.0
             log.warning("step %d: the recorder is still away: going on without it", self.step)
+            return False
+        return True
 
     def wait_for_robots(self) -> None:
         deadline = time.monotonic() + self.start_timeout_s
@@ -380,6 +379,8 @@ class WorldProcess:
             self.save()
         result = self.result()
         self.bus.publish(P.key_done(run), P.DoneMsg(result.to_json(), timing=self.timing))
+        if self.wait_for_recorder():  # a recorder restarted at the very end: let it fetch the last steps
+            time.sleep(RECORDER_SETTLE_S)
         return result
 
 

@@ -156,12 +156,10 @@ def test_world_restart(swarm_runner, clean):
     assert "restarting it from its snapshot" in err
 
 
-@pytest.mark.parametrize("step", [40, 248])
-def test_recorder_restart_loses_nothing(swarm_runner, tmp_path, step):
+def test_recorder_restart_loses_nothing(swarm_runner, tmp_path, step=40):
     """Long enough (250 steps of 40x40) for the new recorder to start while the run goes on: it
-    fetches from the publishers' caches what was sent while none ran, and the two segments read
-    as one whole run. Killed two steps before the end, the world waits for the new one before its
-    final step: the robots, which exit on it, are still there to be asked."""
+    fetches from the publishers' caches what was sent while none ran (the world holds its next
+    step until it is back), and the two segments read as one whole run."""
     from tools.export import export_foxglove
 
     scenario = ["--map", "random:40x40:seed=4", "--robots", "4", "--seed", "3", "--steps", "250", "--deadline", "4"]

@@ -476,8 +476,8 @@ def deletion(ts: int, eid: str) -> dict:
 
 @dataclass
 class _Run:
-    """The parts of a recording the export draws: its index, checked, and the steps 0..K whose
-    step events were all recorded (a truncated recording ends at the first one missing)."""
+    """The parts of a recording the export draws: its index, checked, and its steps 0..K (a step
+    the recording lacks rebuilt: :func:`steps_across_gaps`)."""
 
     rec: Recording
     index: RunIndex
@@ -486,7 +486,12 @@ class _Run:
     steps: list[Logged[P.StepMsg]] = field(init=False)
 
     def __post_init__(self) -> None:
-        self.steps = steps_across_gaps(self.index, self.obstacles.shape, int(self.rec.meta.get("robots", 0)) or None)
+        self.steps = steps_across_gaps(self.index, self.obstacles.shape)
+
+    @property
+    def rebuilt(self) -> list[int]:
+        """The steps the recording lacks, drawn where the robots were then."""
+        return [k for k, ev in enumerate(self.steps) if ev.seq < 0]
 
     @property
     def height(self) -> int:
@@ -572,18 +577,15 @@ def plan_extras(index: RunIndex) -> dict[int, list[dict]]:
     return out
 
 
-def steps_across_gaps(index: RunIndex, shape: tuple[int, int], robots: int | None) -> list[Logged[P.StepMsg]]:
-    """The step events of steps 0, 1, ... to the last one recorded; one the recording lacks (a gap)
-    is rebuilt where the robots were then can be told (tools.recording.track_of: the step's
-    observations, the run result), logged halfway between its neighbours, and ends the list where
-    nothing can."""
+def steps_across_gaps(index: RunIndex, shape: tuple[int, int]) -> list[Logged[P.StepMsg]]:
+    """The step events of steps 0, 1, ... to the last one recorded (all of the same swarm: _load
+    checks it); one the recording lacks (a gap) is rebuilt where the robots were then can be told
+    (tools.recording.track_of: the step's observations, the run result), logged halfway between
+    its neighbours, and ends the list where nothing can."""
     events = index.events()
     if not events:
         return []
-    n = robots or len(events[min(events)].msg.positions)
-    events = {k: ev for k, ev in events.items() if len(ev.msg.positions) == n}
-    if not events:
-        return []
+    n = len(events[min(events)].msg.positions)
     done = index.done.msg if index.done is not None else None
     paths, _ = trusted_result(run_result(done), shape, n)
     track = track_of(events, index, n, paths, inside_of(shape))
@@ -614,16 +616,14 @@ def _load(src: str | Path) -> _Run:
     n = len(events[min(events)].msg.positions)
     if any(len(ev.msg.positions) != n for ev in events.values()):
         raise RecordingError(f"{src}: the step messages disagree on the number of robots")
-    steps = steps_across_gaps(index, obstacles.shape, n)
-    missing = sorted(set(range(len(steps))) - set(events))
-    if missing:
+    run = _Run(rec, index, obstacles, plans_of(plan_extras(index), n, obstacles.shape, str(src)))
+    if run.rebuilt:
         log.warning("%s: steps %s are missing from the recording: drawn from where the robots were then", src,
-                    step_ranges(missing))
-    if len(steps) <= max(events):
+                    step_ranges(run.rebuilt))
+    if run.last_step < max(events):
         log.warning("%s: nothing tells where the robots were at step %d; exporting steps 0-%d only", src,
-                    len(steps), len(steps) - 1)
-    plans = plans_of(plan_extras(index), n, obstacles.shape, str(src))
-    return _Run(rec, index, obstacles, plans)
+                    run.last_step + 1, run.last_step)
+    return run
 
 
 def _planner_config(run: _Run) -> PlannerConfig:
@@ -714,10 +714,9 @@ def _events(run: _Run) -> list[tuple[int, str, dict]]:
                 f"/{total} found, {res.get('steps', run.last_step)} steps", "world")
         else:
             add(t, LOG_ERROR, f"run failed: {d.reason or 'no reason given'}", "world")
-    missing = [k for k, ev in enumerate(run.steps) if ev.seq < 0]
-    if missing:
-        add(run.steps[missing[0]].log_time, LOG_WARNING, f"steps {step_ranges(missing)} are missing from the recording: "
-            "robots drawn where they were then", "export")
+    if run.rebuilt:
+        add(run.steps[run.rebuilt[0]].log_time, LOG_WARNING, f"steps {step_ranges(run.rebuilt)} are missing from the "
+            "recording: robots drawn where they were then", "export")
     if run.rec.tail_torn:
         add(run.last_time, LOG_WARNING, f"recording truncated: exported steps 0-{run.last_step}", "export")
     elif run.index.done is None:

@@ -258,7 +258,9 @@ class RunIndex:
 
     def incomplete_steps(self) -> set[int]:
         """Steps a message of which may be missing: where a sender's sequence has a hole, every
-        step from that of the message before the hole to that of the message after it."""
+        step from that of the message before the hole to that of the message after it. Only the
+        messages of a step are numbered here: a sender's others (the world's done, the supervisor's
+        end) come after all of its steps, so they leave no hole."""
         out: set[int] = set()
         for steps in self.step_of_seq.values():
             seqs = sorted(steps)

@@ -87,7 +87,7 @@ class WorldProcess:
         self.present: set[int] = set()  # robots whose liveliness token is up
         self.roles: set[str] = set()
         self.recorded = False  # a recorder has been seen
-        self.recorder_wait_s = RECORDER_WAIT_S  # what is left of the wait for this absence of it
+        self.recorder_waited_out = False  # it waited the whole RECORDER_WAIT_S for this absence of it
         self.keyframe_due = False  # publish the state at the next step (a recorder came back)
         self.belief = Belief.empty(self.shape, config.bin)
         self.paths = [[(int(r), int(c))] for r, c in scenario.starts]
@@ -182,7 +182,7 @@ class WorldProcess:
         (self.roles.add if alive else self.roles.discard)(role)
         if alive and role == "recorder":
             self.keyframe_due = self.recorded  # back after an absence
-            self.recorded, self.recorder_wait_s = True, RECORDER_WAIT_S
+            self.recorded, self.recorder_waited_out = True, False
         robot = P.robot_of_role(role)
         if robot is None or not 0 <= robot < self.n:
             return
@@ -214,15 +214,14 @@ class WorldProcess:
         :data:`~swarm.net.transport.RECORDER_WAIT_S` an absence, so that it can still fetch every
         step it missed (before a step, and before the world exits). Whether it waited and the
         recorder came back."""
-        if not self.recorded or "recorder" in self.roles or self.recorder_wait_s <= 0:
+        if not self.recorded or "recorder" in self.roles or self.recorder_waited_out:
             return False
         log.warning("step %d: waiting for the recorder to come back", self.step)
-        start = time.monotonic()
-        deadline = start + self.recorder_wait_s
+        deadline = time.monotonic() + RECORDER_WAIT_S
         while "recorder" not in self.roles and time.monotonic() < deadline:
             self.drain(0.02)
         if "recorder" not in self.roles:
-            self.recorder_wait_s = 0.0
+            self.recorder_waited_out = True
             log.warning("step %d: the recorder is still away: going on without it", self.step)
             return False
         return True

@@ -564,7 +564,7 @@ def test_export_goes_on_past_a_gap(recorded_run):
 
     path, result = recorded_run
     rec = without_steps(read_recording(path), range(10, 13))
-    steps = steps_across_gaps(RunIndex.of(rec), (20, 20), 4)
+    steps = steps_across_gaps(RunIndex.of(rec), (20, 20))
     assert len(steps) == 31 and [ev.msg.step for ev in steps] == list(range(31))
     assert [k for k, ev in enumerate(steps) if ev.seq < 0] == [10, 11, 12]  # rebuilt
     for k in (10, 11, 12):

@@ -18,6 +18,9 @@ from swarm.planners import ALGORITHMS, DISTRIBUTED
 from swarm.planners.config import OptionError, add_algorithm_arguments
 from world.scenario import DEFAULT_MAP
 
+FOXGLOVE_DEFAULT = "127.0.0.1:8765"  # where a Foxglove WebSocket server listens unless told (the app's default)
+FOXGLOVE_FPS = 5.0  # the live view's frame rate unless told (swarm.net.viewer.FPS)
+
 EXIT_USAGE = 2
 
 #: command -> "module:function" of its handler. Resolving it with importlib when the command runs
@@ -28,6 +31,7 @@ COMMANDS: dict[str, str] = {
     "launch": "tools.commands.launch:run",
     "rogue": "swarm.net.commands.rogue:run",
     "record": "swarm.net.commands.record:run",
+    "view": "swarm.net.commands.view:run",
     "world": "swarm.net.commands.world:run",
     "robot": "swarm.net.commands.robot:run",
     "router": "swarm.net.commands.router:run",
@@ -35,7 +39,7 @@ COMMANDS: dict[str, str] = {
     "replay": "tools.commands.replay:run",
     "recover": "tools.commands.recover:run",
     "analyse": "tools.analyse:run",
-    "export": "tools.export:run",
+    "export": "tools.commands.export:run",
     "bench": "tools.bench:run",
 }
 
@@ -132,6 +136,13 @@ def build_parser() -> Parser:
     p.add_argument("--record", default=None, metavar="PATH",
                    help="record all bus traffic to this MCAP file (default: recordings/<run-id>.mcap)")
     p.add_argument("--no-record", action="store_true", help="do not record")
+    p.add_argument("--foxglove", nargs="?", const=FOXGLOVE_DEFAULT, default=None, metavar="[HOST:]PORT",
+                   help=f"watch the run live in Foxglove: a WebSocket server on HOST:PORT (default {FOXGLOVE_DEFAULT}; "
+                        "open it in the app with Open connection > Foxglove WebSocket, and the layout "
+                        "tools/foxglove/layout.json); fed by a viewer process that only subscribes")
+    p.add_argument("--foxglove-fps", type=float, default=FOXGLOVE_FPS, metavar="N",
+                   help=f"the live view draws at most N steps a second (default {FOXGLOVE_FPS:g}; the steps between "
+                        "still count in its coverage, BIN and trails; the recording and its export have every step)")
     p.add_argument("--fault", action="append", metavar="SPEC",
                    help="inject a fault (repeatable): kill:robotK@STEP, stop:robotK@STEP:DURs, restart:robotK@STEP, "
                         "kill:world@STEP, kill:recorder@STEP, garbage:KEY|all@STEP, drop:vbin:P, delay:vbin:MS")
@@ -154,6 +165,19 @@ def build_parser() -> Parser:
     add_bus_arguments(p)
     p.add_argument("--out", required=True, metavar="PATH", help="MCAP file to write")
     p.add_argument("--map", default=None, help="map spec, attached to the recording")
+    p.add_argument("--meta", default="", help="run metadata as a JSON object of strings")
+
+    p = sub.add_parser("view", help="(started by launch --foxglove) serve a run live to Foxglove",
+                       description="The live viewer of a run: subscribes to its steps, moves, tokens, results and "
+                                   "liveliness (nothing else, and never publishes) and serves what Foxglove draws of "
+                                   "them (swarm/net/scene.py) on a Foxglove WebSocket server. `swarm launch --foxglove` "
+                                   "starts it.")
+    add_bus_arguments(p)
+    p.add_argument("--foxglove", default=FOXGLOVE_DEFAULT, metavar="[HOST:]PORT",
+                   help=f"where the WebSocket server listens (default {FOXGLOVE_DEFAULT})")
+    p.add_argument("--fps", type=float, default=FOXGLOVE_FPS, metavar="N",
+                   help=f"steps drawn a second at most (default {FOXGLOVE_FPS:g})")
+    p.add_argument("--map", required=True, help="the run's map spec")
     p.add_argument("--meta", default="", help="run metadata as a JSON object of strings")
 
     p = sub.add_parser("world", help="(started by launch) the world process: ground truth, sensing, arbitration",
@@ -216,6 +240,9 @@ def build_parser() -> Parser:
     p.add_argument("--speed", type=float, default=1.0, metavar="X", help="time scale (default 1; 0 = as fast as possible)")
     p.add_argument("--listen", default=None, metavar="tcp/IP:PORT", help="router endpoint (default: a free loopback port)")
     p.add_argument("--wait", type=float, default=1.0, metavar="S", help="seconds to wait for subscribers first")
+    p.add_argument("--foxglove", nargs="?", const=FOXGLOVE_DEFAULT, default=None, metavar="[HOST:]PORT",
+                   help=f"serve the recording to Foxglove instead, with its playback controls (play, pause, seek, "
+                        f"speed), on a WebSocket server at HOST:PORT (default {FOXGLOVE_DEFAULT}) until Ctrl-C")
 
     p = sub.add_parser("recover", help="rewrite a truncated recording into a finished, indexed one",
                        description="Rewrite a recording whose recorder was killed (no footer or index, a torn last "

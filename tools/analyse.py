@@ -55,7 +55,8 @@ from swarm.net import protocol as P
 from swarm.net.recording_format import KIND_LIVELINESS, KIND_SAMPLE, MAP_ATTACHMENT
 from swarm.planners.config import config_from_dict
 from swarm.sim import bin_snapshots_from_paths
-from tools.plots import draw_activity, draw_trajectories, pyplot
+from tools.plots import (activity_legend, draw_activity, draw_trajectories, figure, robot_colour, robot_legend, save,
+                         unsensed_obstacles)
 from tools.recording import (Logged, Provenance, Recording, RecordingError, RunIndex, Track, inside_of,
                              read_recording, run_result, run_state, track_of, trusted_result)
 from world.maps import GridMap, load_map, reachable_mask
@@ -65,6 +66,7 @@ EXIT_USAGE = 2
 PHASES = P.PHASES  # sense, exchange, token, decide (MoveMsg.timing also has the rx counts)
 LOG_TIMINGS = ("step_to_last_move_ms", "step_to_next_step_ms")
 MAX_LISTED = 50  # missing / duplicate seq numbers listed per sender
+DPI = 100  # of the --plots PNGs
 
 Cell = tuple[int, int]
 
@@ -424,7 +426,7 @@ def summary(a: Analysis) -> str:
     lines = [
         f"{a.label}: run {d['run']} ({d['algorithm']}, {len(d['robots'])} robots on {d['map']['source']}, "
         f"seed {_opt(d['seed'])}): {state}",
-        f"  steps {d['steps']}{budget}, coverage {_pct(d['cov'])} (free {_pct(d['free_cov'])}), "
+        f"  steps {d['steps']}{budget}, coverage {_pct(d['cov'])} of all cells, {_pct(d['free_cov'])} of reachable free cells, "
         f"targets {found} (Suc {_pct(d['suc'])}), steps to 95/99/100 % free: "
         f"{_opt(st['95'])}/{_opt(st['99'])}/{_opt(st['100'])}",
         f"  step latency median {_ms(med['step_to_next_step_ms'])} ms (to last move {_ms(med['step_to_last_move_ms'])}; "
@@ -512,11 +514,98 @@ def default_at(steps: int) -> list[int]:
     return sorted({min(10, steps), steps})
 
 
-def _save(plt: Any, fig: Any, path: Path) -> Path:
-    fig.tight_layout()
-    fig.savefig(path, dpi=100)
-    plt.close(fig)
-    return path
+#: The free coverage levels of ``steps_to``, each drawn as a named line: (percent, colour, style).
+LEVELS = ((95, "tab:green", ":"), (99, "tab:purple", "-."), (100, "tab:red", "--"))
+
+
+def _plot_title(a: Analysis) -> str:
+    d = a.doc
+    return f"{d['algorithm']}, {len(a.paths)} robots, {d['map']['source']}"
+
+
+def _integer_steps(ax: Any) -> None:
+    """Steps are whole numbers: no 2.5 on a step axis."""
+    from matplotlib.ticker import MaxNLocator
+
+    ax.xaxis.set_major_locator(MaxNLocator(integer=True))
+
+
+def trajectories_figure(a: Analysis) -> Any:
+    """Every robot's whole path on the map; the marker and robot legends stay inside the figure."""
+    fig, axes = figure((8.5, 7.8))
+    ax = axes[0, 0]
+    draw_trajectories(ax, a.obstacles, a.paths, a.steps, a.targets, f"trajectories ({a.steps} steps): {_plot_title(a)}")
+    robot_legend(ax)
+    return fig
+
+
+def _level_lines(ax: Any, a: Analysis) -> None:
+    """The 95/99/100 % lines, each named with the step the free coverage first reached it."""
+    for level, colour, style in LEVELS:
+        k = a.doc["steps_to"][str(level)]
+        when = f"step {k}" if k is not None else "not reached"
+        ax.axhline(level, color=colour, linestyle=style, linewidth=1.0, zorder=0, label=f"{level} % of free cells: {when}")
+        if k is not None:
+            ax.plot(k, level, "o", color=colour, markersize=4, zorder=3)
+
+
+def coverage_figure(a: Analysis) -> Any:
+    """Coverage of all cells and of the reachable free cells against the step, with the levels
+    that ``steps_to`` reads off named in the legend."""
+    d = a.doc
+    fig, axes = figure((7.5, 5.0))
+    ax = axes[0, 0]
+    ks = np.arange(a.steps + 1)
+    ax.plot(ks, 100 * np.asarray(d["coverage"]), "-", label="coverage (all cells)")
+    ax.plot(ks, 100 * np.asarray(a.free_coverage), "--", label="free coverage (reachable)")
+    _level_lines(ax, a)
+    _integer_steps(ax)
+    ax.set_xlabel("step")
+    ax.set_ylabel("coverage %")
+    ax.set_ylim(0, 102)
+    ax.set_title(f"coverage: {_plot_title(a)}" + (" (truncated)" if d["truncated"] else ""))
+    ax.legend(loc="lower right", fontsize=8)
+    return fig
+
+
+def bin_figure(a: Analysis, k: int, Q: np.ndarray, vmin: float, vmax: float) -> Any:
+    """The BIN activity at step k with every robot's cell then: white-edged markers that stand
+    out from the colour map, named in a legend below with the never-sensed obstacle cells."""
+    fig, axes = figure((7.2, 7.2))
+    ax = axes[0, 0]
+    hidden = unsensed_obstacles(a.obstacles, a.paths, k)
+    draw_activity(fig, ax, Q, f"BIN activity, step {k}: {_plot_title(a)}", vmin, vmax, hidden)
+    size = float(np.clip(160 / max(Q.shape), 6.0, 10.0))
+    robots = []
+    for i, p in enumerate(a.paths):
+        if k < len(p):
+            ax.plot(p[k, 1], p[k, 0], "o", color="k", markersize=size + 2.5, zorder=5)  # a ring on pale cells
+            robots += ax.plot(p[k, 1], p[k, 0], "o", color=robot_colour(i, len(a.paths)), markersize=size,
+                              markeredgecolor="w", markeredgewidth=1.6, zorder=6, label=f"robot {i}")
+    activity_legend(ax, hidden, robots)  # replaces draw_activity's legend, robots added
+    return fig
+
+
+def latency_figure(a: Analysis) -> Any:
+    """Per step, the slowest robot's phases stacked, against the step-to-step time in the log."""
+    fig, axes = figure((8, 4.8))
+    ax = axes[0, 0]
+    t = a.doc["timing"]
+    x = np.arange(a.steps)
+    bottom = np.zeros(a.steps)
+    for ph in PHASES:
+        v = np.asarray([np.nan if y is None else y for y in t[ph]], dtype=float) if a.steps else np.zeros(0)
+        v = np.nan_to_num(v)
+        ax.bar(x, v, bottom=bottom, label=f"{ph} (slowest robot)", width=0.85)
+        bottom += v
+    step_ms = np.asarray([np.nan if y is None else y for y in t["step_to_next_step_ms"]], dtype=float)
+    ax.plot(x, step_ms, "k.-", label="step event to next (log time)")
+    _integer_steps(ax)
+    ax.set_xlabel("step")
+    ax.set_ylabel("ms")
+    ax.set_title(f"per-step latency: {_plot_title(a)}")
+    ax.legend(fontsize=8)
+    return fig
 
 
 def write_plots(a: Analysis, out_dir: str | Path, at: list[int] | None = None) -> list[Path]:
@@ -530,77 +619,49 @@ def write_plots(a: Analysis, out_dir: str | Path, at: list[int] | None = None) -
         raise AnalyseError(f"{a.doc['file']}: the recorded parameters do not load: {e}") from None
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    plt = pyplot()
-    written = []
-    d = a.doc
-    title = f"{d['algorithm']}, {len(a.paths)} robots, {d['map']['source']}"
-
-    fig, ax = plt.subplots(figsize=(7, 6.5))
-    draw_trajectories(ax, a.obstacles, a.paths, a.steps, a.targets, f"trajectories ({a.steps} steps): {title}")
-    ax.legend(loc="upper left", bbox_to_anchor=(1.02, 1.0), fontsize=8)
-    written.append(_save(plt, fig, out / "trajectories.png"))
-
-    fig, ax = plt.subplots(figsize=(7, 4.5))
-    ks = np.arange(a.steps + 1)
-    ax.plot(ks, 100 * np.asarray(d["coverage"]), "-", label="coverage (all cells)")
-    ax.plot(ks, 100 * np.asarray(a.free_coverage), "--", label="free coverage (reachable)")
-    for lvl in (95, 99, 100):
-        ax.axhline(lvl, color="0.8", linewidth=0.8, zorder=0)
-    ax.set_xlabel("step")
-    ax.set_ylabel("%")
-    ax.set_ylim(0, 102)
-    ax.set_title(f"coverage: {title}" + (" (truncated)" if d["truncated"] else ""))
-    ax.legend(loc="lower right")
-    written.append(_save(plt, fig, out / "coverage.png"))
-
+    written = [save(trajectories_figure(a), out / "trajectories.png", DPI),
+               save(coverage_figure(a), out / "coverage.png", DPI)]
     snapshots = bin_snapshots_from_paths(a.obstacles, a.paths, config, at)
     for k in at:
-        fig, ax = plt.subplots(figsize=(6.5, 5.5))
-        draw_activity(fig, ax, snapshots[k], f"BIN activity, step {k}", -config.bin.D, config.bin.B)
-        for i, p in enumerate(a.paths):
-            if k < len(p):
-                ax.plot(p[k, 1], p[k, 0], "o", color=plt.get_cmap("tab10")(i % 10), markeredgecolor="w")
-        written.append(_save(plt, fig, out / f"bin_step{k}.png"))
-
-    fig, ax = plt.subplots(figsize=(8, 4.5))
-    t = d["timing"]
-    x = np.arange(a.steps)
-    bottom = np.zeros(a.steps)
-    for ph in PHASES:
-        v = np.asarray([np.nan if y is None else y for y in t[ph]], dtype=float) if a.steps else np.zeros(0)
-        v = np.nan_to_num(v)
-        ax.bar(x, v, bottom=bottom, label=f"{ph} (slowest robot)", width=0.85)
-        bottom += v
-    step_ms = np.asarray([np.nan if y is None else y for y in t["step_to_next_step_ms"]], dtype=float)
-    ax.plot(x, step_ms, "k.-", label="step event to next (log time)")
-    ax.set_xlabel("step")
-    ax.set_ylabel("ms")
-    ax.set_title(f"per-step latency: {title}")
-    ax.legend(fontsize=8)
-    written.append(_save(plt, fig, out / "latency.png"))
+        fig = bin_figure(a, k, snapshots[k], -config.bin.D, config.bin.B)
+        written.append(save(fig, out / f"bin_step{k}.png", DPI))
+    written.append(save(latency_figure(a), out / "latency.png", DPI))
     return written
+
+
+def compare_coverage_figure(a: Analysis, b: Analysis) -> Any:
+    """Both runs' coverage of all cells on one axis."""
+    fig, axes = figure((7.5, 4.8))
+    ax = axes[0, 0]
+    for tag, x, style in (("A", a, "-"), ("B", b, "--")):
+        ax.plot(np.arange(x.steps + 1), 100 * np.asarray(x.doc["coverage"]), style,
+                label=f"{tag}: {x.label} ({x.doc['algorithm']})")
+    _integer_steps(ax)
+    ax.set_xlabel("step")
+    ax.set_ylabel("coverage % (all cells)")
+    ax.set_ylim(0, 102)
+    ax.legend(loc="lower right", fontsize=8)
+    ax.set_title("coverage")
+    return fig
+
+
+def compare_trajectories_figure(a: Analysis, b: Analysis) -> Any:
+    """Both runs' maps side by side, each with its marker legend; the robot legend once when the
+    runs have as many robots (the same colours), else beside each map."""
+    fig, axes = figure((14, 7.2), 1, 2)
+    for ax, tag, x in zip(axes[0], ("A", "B"), (a, b)):
+        draw_trajectories(ax, x.obstacles, x.paths, x.steps, x.targets,
+                          f"{tag}: {x.label} ({x.doc['algorithm']}, {x.steps} steps, Cov {_pct(x.doc['cov'])})")
+    for ax in axes[0] if len(a.paths) != len(b.paths) else axes[0, 1:]:
+        robot_legend(ax)
+    return fig
 
 
 def write_compare_plots(a: Analysis, b: Analysis, out_dir: str | Path) -> list[Path]:
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    plt = pyplot()
-    fig, ax = plt.subplots(figsize=(7, 4.5))
-    for tag, x, style in (("A", a, "-"), ("B", b, "--")):
-        ax.plot(np.arange(x.steps + 1), 100 * np.asarray(x.doc["coverage"]), style,
-                label=f"{tag}: {x.label} ({x.doc['algorithm']})")
-    ax.set_xlabel("step")
-    ax.set_ylabel("coverage %")
-    ax.set_ylim(0, 102)
-    ax.legend(loc="lower right", fontsize=8)
-    ax.set_title("coverage")
-    paths = [_save(plt, fig, out / "compare_coverage.png")]
-    fig, axes = plt.subplots(1, 2, figsize=(13, 6))
-    for ax, tag, x in zip(axes, ("A", "B"), (a, b)):
-        draw_trajectories(ax, x.obstacles, x.paths, x.steps, x.targets,
-                          f"{tag}: {x.label} ({x.doc['algorithm']}, {x.steps} steps, Cov {_pct(x.doc['cov'])})")
-    paths.append(_save(plt, fig, out / "compare_trajectories.png"))
-    return paths
+    return [save(compare_coverage_figure(a, b), out / "compare_coverage.png", DPI),
+            save(compare_trajectories_figure(a, b), out / "compare_trajectories.png", DPI)]
 
 
 # ------------------------------------------------------------------------------ command line

@@ -146,6 +146,7 @@ class StepIndex:
     event: Logged[P.StepMsg] | None = None
     observations: dict[int, P.ObservationMsg] = field(default_factory=dict)  # robot -> its observation
     tokens: dict[int, P.TokenMsg] = field(default_factory=dict)               # receiving robot -> token
+    token_times: dict[int, int] = field(default_factory=dict)                 # receiving robot -> its token's log time
     parts: dict[tuple[int, int], P.PartMsg] = field(default_factory=dict)     # (to, sender) -> part (local chains)
     moves: dict[int, Logged[P.MoveMsg]] = field(default_factory=dict)         # robot -> its move, as it sent it
     served_moves: dict[int, P.MoveMsg] = field(default_factory=dict)          # robot -> its move, as the world served it
@@ -162,12 +163,12 @@ class StepIndex:
         elif isinstance(m, P.ObservationMsg):
             self.observations.setdefault(m.robot, m)
         elif isinstance(m, P.TokenMsg):
-            self.tokens.setdefault(m.to, m)
+            self.add_token(log_time, m)
         elif isinstance(m, P.PartMsg):
             self.parts.setdefault((m.to, m.robot), m)
         elif isinstance(m, P.HeldMsg):
             if m.token is not None:
-                self.tokens.setdefault(m.token.to, m.token)
+                self.add_token(log_time, m.token)
         elif isinstance(m, P.MoveMsg):
             if env.sender == "world":
                 self.served_moves.setdefault(m.robot, m)
@@ -175,6 +176,11 @@ class StepIndex:
                 self.moves.setdefault(m.robot, Logged(log_time, env.seq, m))
         elif isinstance(m, P.StateMsg) and self.state is None:
             self.state = m
+
+    def add_token(self, log_time: int, m: P.TokenMsg) -> None:
+        if m.to not in self.tokens:
+            self.tokens[m.to] = m
+            self.token_times[m.to] = log_time
 
 
 #: the messages that belong to one step (they carry ``step``)

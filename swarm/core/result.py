@@ -13,6 +13,8 @@ from typing import Any
 
 import numpy as np
 
+from swarm.core.metrics import free_coverage_curve, reachable_from
+
 FORMAT = "binswarm.run/1"
 
 
@@ -58,9 +60,21 @@ class RunResult:
     def path_arrays(self) -> list[np.ndarray]:
         return [np.asarray(p, dtype=np.int64).reshape(-1, 2) for p in self.paths]
 
-    def summary(self) -> str:
+    def free_coverage(self, obstacles: np.ndarray) -> float:
+        """Searched free cells / free cells reachable from the starts, at the last step (SPEC's free
+        coverage, as `swarm analyse` reports it). Needs the map: the result does not hold it."""
+        paths = self.path_arrays()
+        starts = [p[0] for p in paths if len(p)]
+        reach = reachable_from(obstacles, starts)
+        return float(free_coverage_curve(paths, obstacles, self.steps, reach)[-1])
+
+    def summary(self, obstacles: np.ndarray | None = None) -> str:
+        """One line for the terminal. Coverage of all cells (the paper's) alone cannot be read on a
+        map that is half walls, so with the map's ``obstacles`` it also gives free coverage."""
         n = len(self.paths)
         found = f"{self.targets_found}/{len(self.targets)}"
+        cov = f"coverage {100 * self.coverage[-1]:.2f} % of all cells"
+        if obstacles is not None:
+            cov += f", {100 * self.free_coverage(obstacles):.2f} % of reachable free cells"
         return (f"{self.algorithm}: {n} robots, {self.steps} steps on {self.map_source} "
-                f"({self.width}x{self.height}), seed {self.seed}: coverage {100 * self.coverage[-1]:.2f} %, "
-                f"targets {found}")
+                f"({self.width}x{self.height}), seed {self.seed}: {cov}, targets {found}")

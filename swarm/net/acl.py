@@ -13,7 +13,9 @@ session, which the ACL does not filter):
   from the publishers' caches what it missed;
 - ``router`` (a relay on another host): what any robot may do, for the robots behind it; its own
   ACL holds each of them to its own keys where it connects;
-- ``rogue``, ``viewer``: nothing but subscribe;
+- ``viewer`` (`launch --foxglove`): subscribe, and declare ``alive/viewer`` (the supervisor waits
+  for it);
+- ``rogue``: nothing but subscribe;
 - on a relay router, the main router it connects to (common name ``supervisor``): anything.
 
 Anything else, and anyone without a certificate of the run's CA, is refused.
@@ -74,6 +76,7 @@ def access_control(run: str, robots: int, upstream: str | None = None) -> dict:
              _rule("answered", ["reply"], ["egress"], asked_of_robots(run)),
              *_writer("world", run, [f"{P.root(run)}/world/**"], P.key_alive(run, "world"), [f"{P.root(run)}/world/**"]),
              _rule("recorder-alive", ["liveliness_token"], ["ingress"], [P.key_alive(run, "recorder")]),
+             _rule("viewer-alive", ["liveliness_token"], ["ingress"], [P.key_alive(run, "viewer")]),
              _rule("recorder-fetch", ["query"], ["ingress"], adv([every])),
              _rule("recorder-fetched", ["reply"], ["egress"], [every]),
              *_writer("relay", run, [f"{P.root(run)}/robot/*/**"], P.key_alive(run, "robot$*"), [P.key_held(run, "*")])]
@@ -81,12 +84,14 @@ def access_control(run: str, robots: int, upstream: str | None = None) -> dict:
                                                         *(P.role_of_robot(k) for k in range(robots))]},
                 {"id": "world", "cert_common_names": ["world"]},
                 {"id": "recorder", "cert_common_names": ["recorder"]},
+                {"id": "viewer", "cert_common_names": ["viewer"]},
                 {"id": "router", "cert_common_names": ["router"]},
                 {"id": "robots", "cert_common_names": ["router", *(P.role_of_robot(k) for k in range(robots))]}]
     policies = [{"rules": ["read-in", "read-out"], "subjects": ["members"]},
                 {"rules": ["ask", "answered"], "subjects": ["robots"]},
                 {"rules": ["world-put", "world-alive", "world-serve", "world-reply", "world-asked"], "subjects": ["world"]},
                 {"rules": ["recorder-alive", "recorder-fetch", "recorder-fetched"], "subjects": ["recorder"]},
+                {"rules": ["viewer-alive"], "subjects": ["viewer"]},
                 {"rules": ["relay-put", "relay-alive", "relay-serve", "relay-reply", "relay-asked"], "subjects": ["router"]}]
     for k in range(robots):
         role = P.role_of_robot(k)

@@ -19,6 +19,7 @@ log = logging.getLogger(__name__)
 KILL_WAIT_S = 0.5  # reaping a SIGKILLed child
 RELAY_MAX_BYTES = 1 << 20  # the children's stderr waiting for ours; beyond it the oldest is dropped
 RELAY_FLUSH_S = 0.3  # at the end, how long the relay may take to pass on what is left
+EXIT_CANNOT_SERVE = 3  # the live viewer's exit code when its port cannot be listened on: restarting would not help
 
 
 _CLK_TCK = os.sysconf("SC_CLK_TCK")

@@ -49,7 +49,7 @@ from swarm.net.run_info import run_metadata
 from swarm.planners.config import PlannerConfig
 from swarm.core.result import RunResult
 from world.scenario import Scenario
-from swarm.net.children import KILL_WAIT_S, RELAY_FLUSH_S, Child, StderrRelay, wait_exit
+from swarm.net.children import EXIT_CANNOT_SERVE, KILL_WAIT_S, RELAY_FLUSH_S, Child, StderrRelay, wait_exit
 from swarm.net.acl import access_control
 from swarm.net.credentials import Authority, Credentials, private_dir
 from swarm.net.transport import (LEASE_ENV, RECORDER_WAIT_S, Bus, ConnectError, free_port, lease_for, loopback,
@@ -106,6 +106,9 @@ class Supervisor:
     join_timeout_s: float = 60.0
     progress: bool = False
     record: str | None = None  # MCAP path; None: no recorder
+    foxglove: tuple[str, int] | None = None  # (host, port) of the live view's WebSocket server; None: none
+    announce_view: bool = True  # say where the live view is once it listens (the bench does not)
+    foxglove_fps: float | None = None  # the live view's frame rate; None: the viewer's own default
     faults: list[Fault] = field(default_factory=list)
     #: mutual TLS, the router's access control and signed messages (see swarm.net.credentials)
     secure: bool = True
@@ -197,7 +200,8 @@ class Supervisor:
         assert self._workdir is not None
         d = private_dir(self.keep_credentials or self._workdir / "credentials")
         Authority(ca.cert, None).save(d)
-        roles = ["world", "recorder", *(["rogue"] if any(f.action == "garbage" for f in self.faults) else [])]
+        roles = ["world", "recorder", *(["rogue"] if any(f.action == "garbage" for f in self.faults) else []),
+                 *(["viewer"] if self.foxglove else [])]
         if not self.external_robots:
             roles += [P.role_of_robot(k) for k in range(self.scenario.robots)]
         ca.issue("supervisor", tuple(dict.fromkeys([listen_host, "127.0.0.1"]))).write(d)
@@ -257,6 +261,13 @@ class Supervisor:
                                 "--map", self.scenario.grid.source, "--meta", json.dumps(meta)])
         self._segments += 1
 
+    def spawn_viewer(self) -> None:
+        assert self.foxglove is not None
+        host, port = self.foxglove
+        fps = [] if self.foxglove_fps is None else ["--fps", str(self.foxglove_fps)]
+        self.spawn("viewer", ["view", *self._connect, "--foxglove", f"{host}:{port}", *fps,
+                              "--map", self.scenario.grid.source, "--meta", json.dumps(self.metadata)])
+
     def cannot_record(self) -> LaunchError:
         """A recorder that cannot write its file: restarting it would not help."""
         return LaunchError(f"the recorder cannot write {self.record} (see above); nothing to restart it for")
@@ -279,9 +290,10 @@ class Supervisor:
                 self.note(f"recorder exited (code {recorders[-1].poll()}) at the end: restarting it for the last steps")
                 self.spawn_recorder()
                 recorders = [c for c in self.children if c.role == "recorder"]
-            wait_exit(recorders, RECORDER_WAIT_S + grace)
-            self._stop([c for c in self.children if c.role != "recorder"], grace)
-            self._stop(recorders, grace)
+            viewers = [c for c in self.children if c.role == "viewer"]  # it ends on the result, as the recorder
+            wait_exit(recorders + viewers, RECORDER_WAIT_S + grace if recorders else grace)
+            self._stop([c for c in self.children if c.role not in ("recorder", "viewer")], grace)
+            self._stop(recorders + viewers, grace)
         else:
             self._stop(self.children, grace)
 
@@ -386,6 +398,8 @@ class Supervisor:
                 self.spawn_recorder()
             elif c.role == "rogue":
                 continue
+            elif c.role == "viewer":
+                self.note(f"the live viewer exited (code {code}) at step {self.step}: the run goes on without it")
             else:
                 self.note(f"{c.role} died (code {code}) at step {self.step}; the swarm goes on without it")
 
@@ -426,6 +440,12 @@ class Supervisor:
             if self.record:
                 self.spawn_recorder()
                 self.wait_for(bus, "recorder")
+            if self.foxglove:
+                self.spawn_viewer()
+                self.wait_for(bus, "viewer")
+                if self.announce_view:
+                    self.write_err(f"live view: ws://{self.foxglove[0]}:{self.foxglove[1]} (in Foxglove: Open "
+                                   "connection > Foxglove WebSocket; layout: tools/foxglove/layout.json)\n")
             for f in self.faults:
                 if f.action == "garbage":  # started early so that it is ready at its step
                     self.spawn("rogue", ["rogue", *self._connect, "--key", f.target, "--from-step", str(f.step),
@@ -537,6 +557,9 @@ class Supervisor:
             code = self.children[-1].poll() if self.children else None
             if role == "recorder" and code == EXIT_CANNOT_WRITE:
                 raise self.cannot_record()
+            if role == "viewer" and code == EXIT_CANNOT_SERVE:
+                host, port = self.foxglove or ("?", 0)
+                raise LaunchError(f"the live view cannot listen on {host}:{port} (see above)")
             if time.monotonic() > deadline or code not in (None, 0):
                 raise LaunchError(f"the {role} did not start")
             try:

@@ -29,12 +29,12 @@ from swarm.core.cooperation import Token
 from swarm.core.frontier_search import BeliefGrid, FrontierParams, Goal, coordinated_move, first_move, route
 from swarm.core.grid import Search, wavefront
 from swarm.core.rng import Purpose
+from swarm.core.route_plan import PLAN_KEY, RoutePlan
 from swarm.core.routing import (Fields, Geometry, Plan, Rehearsal, RouteSearch, best_by_budget, greedy_complete,
                                 rehearse, viewpoint_kinds, viewpoint_sets)
 from swarm.planners.base import Decision, DecisionContext, Planner, route_kernels_cached
 from swarm.planners.config import parse_options
 
-PLAN_KEY = "binswarm_plan"  # token.extra: the plan made this step by the first robot of the order
 MEMORY_KEY = "binswarm"  # ctx.memory: the plan this robot follows and its place on its route
 TRIM_SLACK = (0.0, 0.1, 0.2, 0.3)  # budget mode: routes trimmed to the remaining budget * (1 + slack)
 REHEARSAL_CAP = 4  # rehearsals run for at most this many times the map's rows + columns steps
@@ -87,50 +87,6 @@ class BinswarmParams:
 
 
 # --------------------------------------------------------------------------- planning (pure)
-
-
-@dataclass(frozen=True)
-class RoutePlan:
-    """What the token carries: when the plan was made, each robot's viewpoints (flat indices of
-    the padded map) and the step each is planned to be reached."""
-
-    step: int
-    routes: tuple[tuple[int, ...], ...]
-    eta: tuple[tuple[int, ...], ...]
-    tight: bool = False  # made in budget mode (the routes would not all fit in the remaining budget)
-
-    def to_msg(self) -> dict[str, Any]:
-        return {"step": self.step, "routes": [list(r) for r in self.routes], "eta": [list(e) for e in self.eta],
-                "tight": self.tight}
-
-    @classmethod
-    def from_msg(cls, msg: Any, robots: int, size: int) -> "RoutePlan | None":
-        """The plan in a token, or None when it is missing or malformed (then it is ignored)."""
-        try:
-            step = int(msg["step"])
-            routes = tuple(tuple(int(v) for v in r) for r in msg["routes"])
-            eta = tuple(tuple(int(t) for t in e) for e in msg["eta"])
-            tight = bool(msg.get("tight", False))
-        except (KeyError, TypeError, ValueError, AttributeError):
-            return None
-        if len(routes) != robots or len(eta) != robots or any(len(r) != len(e) for r, e in zip(routes, eta)):
-            return None
-        if any(not 0 <= v < size for r in routes for v in r):
-            return None
-        return cls(step, routes, eta, tight)
-
-    @classmethod
-    def in_token(cls, extra: dict[str, Any], robots: int, shape: tuple[int, int]) -> "RoutePlan | None":
-        """The plan a token's ``extra`` carries on a map of ``shape``, or None (none, or malformed)."""
-        sent = extra.get(PLAN_KEY)
-        return None if sent is None else cls.from_msg(sent, robots, (shape[0] + 2) * (shape[1] + 2))
-
-    def route_cells(self, robot: int, width: int) -> list[tuple[int, int]]:
-        """Robot ``robot``'s viewpoints as (row, col) cells of a map ``width`` wide: the routes hold
-        flat indices of the map padded by a wall ring (:class:`swarm.core.routing.Geometry`), which is
-        what the robots route on; readers of a recording want cells."""
-        stride = width + 2
-        return [(v // stride - 1, v % stride - 1) for v in self.routes[robot]]
 
 
 def _geometry(ctx: DecisionContext, present: list[int]) -> Geometry:

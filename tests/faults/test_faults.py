@@ -4,6 +4,8 @@ was made on (`swarm replay --verify` re-runs them all)."""
 
 from __future__ import annotations
 
+import json
+
 
 import numpy as np
 import pytest
@@ -178,8 +180,8 @@ def test_recorder_restart_loses_nothing(swarm_runner, tmp_path, step=40):
     assert v.ok and v.decisions == 4 * 250 and not v.skipped and v.unverified_tail is None
     out = tmp_path / "fox.mcap"
     export_foxglove(mcap, out)
-    steps = {m.log_time for m in _foxglove_messages(out, "/robots")}
-    assert len(steps) == 251  # every step of the run, across the segments
+    steps = [json.loads(m.data)["step"] for m in _foxglove_messages(out, "/stats")]
+    assert steps == list(range(251))  # every step of the run, across the segments
     assert doc == swarm_runner.sim(*scenario[:-2])  # the recorder is not part of the decisions
 
 

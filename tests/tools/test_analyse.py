@@ -5,6 +5,7 @@ from collections import Counter
 from pathlib import Path
 
 import msgpack
+import numpy as np
 import pytest
 from mcap.reader import make_reader
 from mcap.writer import CompressionType, Writer
@@ -350,3 +351,108 @@ def test_the_analysis_of_a_pinned_recording_is_byte_identical(name, tmp_path, mo
     out = tmp_path / "analysis.json"
     assert run_analyse(f"{name}.mcap", "--json", str(out)) == 0
     assert out.read_bytes() == (DATA / f"{name}.analysis.json").read_bytes()
+
+
+# ------------------------------------------------------------------------------ what the plots show
+
+@pytest.fixture(scope="module")
+def pinned():
+    """The pinned proposed run (3 robots, 20 steps) and the binswarm one, analysed."""
+    return analyse.analyse_file(DATA / "proposed.mcap"), analyse.analyse_file(DATA / "binswarm.mcap")
+
+
+def drawn(fig):
+    """``fig`` rendered as :func:`tools.plots.save` renders it, and its legends (axes legends,
+    those kept beside them, figure legends)."""
+    from tools.plots import settle
+
+    settle(fig)
+    fig.canvas.draw()
+    return [c for ax in fig.axes for c in ax.get_children() if type(c).__name__ == "Legend"] + list(fig.legends)
+
+
+def legend_texts(legends) -> list[str]:
+    return [t.get_text() for leg in legends for t in leg.get_texts()]
+
+
+def assert_inside(fig, legends) -> None:
+    box = fig.bbox
+    for leg in legends:
+        e = leg.get_window_extent()
+        assert box.x0 <= e.x0 and e.x1 <= box.x1 and box.y0 <= e.y0 and e.y1 <= box.y1, (leg, e, box)
+
+
+def assert_integer_ticks(ax, axes: str = "xy") -> None:
+    for name in axes:
+        ticks = getattr(ax, f"get_{name}ticks")()
+        lo, hi = sorted(getattr(ax, f"get_{name}lim")())
+        shown = [t for t in ticks if lo <= t <= hi]
+        assert len(shown) >= 3 and all(float(t).is_integer() for t in shown), (name, shown)
+
+
+def close(fig) -> None:
+    from tools.plots import pyplot
+
+    pyplot().close(fig)
+
+
+def test_trajectory_legend_is_inside_the_figure(pinned):
+    a, _ = pinned
+    fig = analyse.trajectories_figure(a)
+    legends = drawn(fig)
+    texts = legend_texts(legends)
+    assert {"robot 0", "robot 1", "robot 2", "start (step 0)", "end (step 20)"} <= set(texts), texts
+    assert f"targets found ({a.doc['targets_found']}/60)" in texts
+    assert f"targets missed ({60 - a.doc['targets_found']}/60)" in texts
+    assert_inside(fig, legends)
+    assert_integer_ticks(fig.axes[0])
+    close(fig)
+
+
+def test_bin_heatmap_has_labels_ticks_colorbar_and_robots(pinned):
+    a, _ = pinned
+    fig = analyse.bin_figure(a, 5, np.zeros(a.obstacles.shape), -0.5, 0.4)
+    legends = drawn(fig)
+    (ax,) = fig.axes
+    (cbar,) = ax.child_axes  # the colorbar, an inset exactly as tall as the map
+    assert (ax.get_xlabel(), ax.get_ylabel()) == ("col", "row")
+    assert_integer_ticks(ax)
+    assert cbar.get_ylabel().startswith("BIN activity Q")
+    robots = [ln for ln in ax.get_lines() if ln.get_label().startswith("robot ")]
+    assert [ln.get_label() for ln in robots] == ["robot 0", "robot 1", "robot 2"]
+    assert all(ln.get_markeredgecolor() == "w" for ln in robots)
+    assert [(int(ln.get_ydata()[0]), int(ln.get_xdata()[0])) for ln in robots] == [tuple(p[5]) for p in a.paths]
+    texts = legend_texts(legends)
+    assert {"robot 0", "robot 1", "robot 2"} <= set(texts) and any(t.startswith("obstacle, never sensed") for t in texts)
+    assert_inside(fig, legends)
+    close(fig)
+
+
+def test_coverage_levels_are_named(pinned):
+    _, b = pinned
+    fig = analyse.coverage_figure(b)
+    texts = legend_texts(drawn(fig))
+    st = b.doc["steps_to"]
+    for level in (95, 99, 100):
+        when = "not reached" if st[str(level)] is None else f"step {st[str(level)]}"
+        assert f"{level} % of free cells: {when}" in texts, texts
+    assert_integer_ticks(fig.axes[0], "x")
+    close(fig)
+
+
+def test_compare_trajectories_has_legends(pinned):
+    a, b = pinned
+    fig = analyse.compare_trajectories_figure(a, b)
+    legends = drawn(fig)
+    texts = legend_texts(legends)
+    assert texts.count("start (step 0)") == 2 and texts.count("robot 0") == 1  # as many robots: one robot legend
+    assert f"targets found ({b.doc['targets_found']}/60)" in texts
+    assert_inside(fig, legends)
+    close(fig)
+
+
+def test_summary_names_both_coverages(pinned):
+    a, _ = pinned
+    line = analyse.summary(a).splitlines()[1]
+    assert f"coverage {100 * a.doc['cov']:.2f} % of all cells, {100 * a.doc['free_cov']:.2f} % of reachable free " \
+           "cells" in line, line

@@ -109,6 +109,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     option(w, "--swarm-pairs", modes=(SWARM,), type=int, default=1, metavar="N",
            help="with --swarm-security both: N alternating secured / --insecure pairs per size (default 1; one pair "
                 "differs by as much as two runs of one mode: take a few)")
+    option(w, "--swarm-foxglove", modes=(SWARM,), type=int, default=0, metavar="N",
+           help="also run every size N times watched live (`launch --foxglove` and a Foxglove client subscribed to "
+                "every channel), alternating with unwatched runs, and report what the live view costs (default 0: off)")
+    option(w, "--swarm-foxglove-client", modes=(SWARM,), default="layout", choices=("layout", "all", "none"),
+           help="what the watched runs' client subscribes to: the topics of tools/foxglove/layout.json, as the app "
+                "with it open (default), every channel (every robot's VBIN and the BIN too), or none: no client")
     option(w, "--swarm-map", modes=(SWARM, FAULTS), default=o.DEFAULT_SWARM_MAP, metavar="MAP",
            help=f"map (default {o.DEFAULT_SWARM_MAP})")
     option(w, "--fault-steps", modes=(FAULTS,), type=int, default=o.DEFAULT_FAULT_STEPS, metavar="K",

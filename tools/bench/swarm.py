@@ -21,7 +21,10 @@ by default (mutual TLS, the router's access control, signed messages), and by de
 ``--insecure`` right after (``--swarm-pairs N``: N alternating pairs, the medians of each mode's
 median steps), so that the row shows what security costs. The swarm and the
 in-process run get the same configuration (``--chains`` included); with ``--chains local`` the files go to ``<out>/<algorithm>-local/``, so that they do
-not replace the single chain's.
+not replace the single chain's. The live view (``--swarm-foxglove N``): N alternating pairs of runs
+with `launch --foxglove` and a Foxglove client in a process of its own (tools.foxglove.client),
+subscribed as the app with the layout is (``--swarm-foxglove-client all``: to every channel;
+``none``: no client), and without, for what watching a run costs, and the viewer's own CPU.
 """
 
 from __future__ import annotations
@@ -30,6 +33,8 @@ import argparse
 import csv
 import json
 import logging
+import subprocess
+import sys
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -38,6 +43,7 @@ import numpy as np
 
 from swarm.core.result import RunResult
 from swarm.net.supervisor import LaunchError, Supervisor, new_run_id
+from swarm.net.transport import free_port
 from swarm.planners import PlannerConfig
 from swarm.sim import simulate
 from tools.bench.options import (DEFAULT_SWARM_MAP, BenchError, int_list, require_distributed, require_local_chains,
@@ -51,6 +57,8 @@ PHASES = ("sense", "exchange", "chain_ms", "move_ms", "step_ms")
 RX_KEYS = ("rx_bytes", "rx_msgs")  # per robot and step, in the step timing when the robots count them
 CPU_GROUPS = ("supervisor", "world", "recorder", "robots")
 NAN = float("nan")
+WATCH_TIMEOUT_S = 3600.0  # the client of a watched run: until the server closes, at most this long
+CLIENT_EXIT_S = 15.0  # ... and once the run is over, this long for it to see the server close
 
 
 @dataclass
@@ -80,6 +88,12 @@ class SwarmRow:
     insecure_step_ms: float | None = None  # median step of the same scenario --insecure (security "both") ...
     secured_step_ms: float | None = None  # ... against the secured runs' (over the pairs: the median of their medians)
     pairs: int = 0  # secured / --insecure pairs those two come from
+    viewed_step_ms: float | None = None  # median step with the live viewer and a client on (--swarm-foxglove) ...
+    unviewed_step_ms: float | None = None  # ... against the same runs without (medians of the pairs' medians)
+    view_pairs: int = 0
+    view_kb_per_step: float | None = None  # what the Foxglove client received per step (median of the pairs)
+    view_runs_ms: dict[str, list[float]] | None = None  # each run's median step: "viewed", "unviewed"
+    view_cpu_ms: float | None = None  # the viewer process's CPU per step in the watched runs (median)
 
 
 def in_process(scenario, algorithm: str, config: PlannerConfig | None) -> tuple[float, RunResult, list[int]]:
@@ -93,15 +107,15 @@ def in_process(scenario, algorithm: str, config: PlannerConfig | None) -> tuple[
 
 def swarm_run(scenario, algorithm: str, record: str | None,
               config: PlannerConfig | None = None, deadline_s: float | None = None,
-              secure: bool = True) -> tuple[Supervisor, RunResult]:
-    sup = supervisor(scenario, algorithm, config, deadline_s, secure, record)
+              secure: bool = True, foxglove: tuple[str, int] | None = None) -> tuple[Supervisor, RunResult]:
+    sup = supervisor(scenario, algorithm, config, deadline_s, secure, record, foxglove)
     return sup, sup.run()
 
 
 def supervisor(scenario, algorithm: str, config: PlannerConfig | None, deadline_s: float | None, secure: bool,
-               record: str | None = None) -> Supervisor:
+               record: str | None = None, foxglove: tuple[str, int] | None = None) -> Supervisor:
     return Supervisor(scenario, algorithm, config or PlannerConfig(), run_id=new_run_id(), join_timeout_s=120.0,
-                      record=record, deadline_s=deadline_s, secure=secure)
+                      record=record, deadline_s=deadline_s, secure=secure, foxglove=foxglove, announce_view=False)
 
 
 def median_step_ms(sup: Supervisor) -> float:
@@ -111,10 +125,12 @@ def median_step_ms(sup: Supervisor) -> float:
 
 def measure(robots: int, steps: int, algorithm: str, map_spec: str,
             config: PlannerConfig | None = None, record_dir: Path | None = None,
-            deadline_s: float | None = None, security: str = "on", pairs: int = 1) -> SwarmRow:
+            deadline_s: float | None = None, security: str = "on", pairs: int = 1, view_pairs: int = 0,
+            view_client: str = "layout") -> SwarmRow:
     """One size: the swarm (secured unless ``security`` is "off"; with "both" also --insecure,
     right after, for the difference: ``pairs`` alternating pairs, the first secured run being the
-    row's), and with ``record_dir`` once more with the recorder on."""
+    row's), with ``record_dir`` once more with the recorder on, and with ``view_pairs`` that many
+    pairs watched live and not."""
     scenario = build_scenario(map_spec, robots=robots, steps=steps, seed=robots)
     config = config or PlannerConfig()
     sim_ms, ref, sim_hops = in_process(scenario, algorithm, config)
@@ -142,6 +158,8 @@ def measure(robots: int, steps: int, algorithm: str, map_spec: str,
                    secure=secure)
     if security == "both" and failed is None:
         security_pairs(row, scenario, algorithm, config, deadline_s, pairs)
+    if view_pairs and failed is None:
+        viewer_pairs(row, scenario, algorithm, config, deadline_s, view_pairs, view_client)
     add_costs(row, sup, timing, sim_hops)
     return row
 
@@ -162,6 +180,60 @@ def security_pairs(row: SwarmRow, scenario, algorithm: str, config: PlannerConfi
     if insecure:
         row.secured_step_ms, row.insecure_step_ms = float(np.median(secured)), float(np.median(insecure))
         row.pairs = len(insecure)
+
+
+def watched_run(scenario, algorithm: str, config: PlannerConfig, deadline_s: float | None, secure: bool,
+                client: str = "layout") -> tuple[Supervisor, dict]:
+    """A run with the live viewer on and a Foxglove client in a process of its own, as the app
+    is: subscribed to the layout's topics (tools/foxglove/layout.json), with ``client`` "all" to
+    every channel advertised, with "none" no client at all. The client's summary: bytes and
+    messages per topic."""
+    host, port = "127.0.0.1", free_port()
+    if client == "none":
+        return swarm_run(scenario, algorithm, None, config, deadline_s, secure, (host, port))[0], {"bytes": 0}
+    cmd = [sys.executable, "-m", "tools.foxglove.client", f"ws://{host}:{port}", "--timeout", str(WATCH_TIMEOUT_S),
+           *(["--all"] if client == "all" else [])]
+    proc = subprocess.Popen(cmd, stdin=subprocess.DEVNULL, stdout=subprocess.PIPE, stderr=subprocess.DEVNULL,
+                            text=True, start_new_session=True)
+    out = ""
+    try:
+        sup, _ = swarm_run(scenario, algorithm, None, config, deadline_s, secure, (host, port))
+        out, _ = proc.communicate(timeout=CLIENT_EXIT_S)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait(timeout=5)
+    try:
+        return sup, json.loads(out.strip().splitlines()[-1])
+    except (ValueError, IndexError):
+        return sup, {"bytes": 0}
+
+
+def viewer_pairs(row: SwarmRow, scenario, algorithm: str, config: PlannerConfig, deadline_s: float | None,
+                 pairs: int, client: str = "layout") -> None:
+    """``pairs`` runs watched live and as many not (the row's own run is the first of those) into
+    ``row``: the medians of each kind's median steps. They go in the order ABBA (unwatched,
+    watched, watched, unwatched, ...), so that a box that slows down or speeds up over the
+    minutes they take weighs on both kinds alike."""
+    plain, viewed, kb, cpu = [row.median["step_ms"]], [], [], []
+    try:
+        for kind in ("VVPP" * pairs)[:2 * pairs - 1]:  # V watched, P not
+            if kind == "P":
+                plain.append(median_step_ms(swarm_run(scenario, algorithm, None, config, deadline_s, row.secure)[0]))
+                continue
+            sup, got = watched_run(scenario, algorithm, config, deadline_s, row.secure, client)
+            viewed.append(median_step_ms(sup))
+            kb.append(got["bytes"] / 1024 / max(row.steps, 1))
+            res = sup.resources()
+            if res.steps > 0 and "viewer" in res.step_cpu_s:
+                cpu.append(res.step_cpu_s["viewer"] / res.steps * 1e3)
+    except LaunchError as e:
+        log.warning("swarm bench: %d robots, a live-view run failed: %s", row.robots, e)
+    if viewed:
+        row.unviewed_step_ms, row.viewed_step_ms = float(np.median(plain)), float(np.median(viewed))
+        row.view_pairs, row.view_kb_per_step = len(viewed), float(np.median(kb))
+        row.view_runs_ms = {"viewed": viewed, "unviewed": plain}
+        row.view_cpu_ms = float(np.median(cpu)) if cpu else None
 
 
 def add_costs(row: SwarmRow, sup: Supervisor, timing: list[dict[str, float]],
@@ -200,7 +272,7 @@ def out_dir(out: Path, algorithm: str, config: PlannerConfig) -> Path:
 def run_swarm_bench(sizes: tuple[int, ...], steps: int, algorithm: str, out: Path,
                     map_spec: str = DEFAULT_SWARM_MAP, config: PlannerConfig | None = None,
                     record: bool = False, deadline_s: float | None = None, security: str = "on",
-                    pairs: int = 1) -> list[SwarmRow]:
+                    pairs: int = 1, view_pairs: int = 0, view_client: str = "layout") -> list[SwarmRow]:
     """One real swarm per size against the in-process step; with ``record`` every size runs a
     second time with the recorder on (files in ``out``). The files are rewritten after each size."""
     rows = []
@@ -208,7 +280,7 @@ def run_swarm_bench(sizes: tuple[int, ...], steps: int, algorithm: str, out: Pat
     for n in sizes:
         log.info("swarm bench: %d robots", n)
         rows.append(measure(n, steps, algorithm, map_spec, config, out if record else None, deadline_s, security,
-                            pairs))
+                            pairs, view_pairs, view_client))
         print(format_row(rows[-1]), flush=True)
         write(rows, out, algorithm, map_spec, (config or PlannerConfig()).chains)
     return rows
@@ -216,7 +288,7 @@ def run_swarm_bench(sizes: tuple[int, ...], steps: int, algorithm: str, out: Pat
 
 HEADER = (f"{'robots':>6} {'start-up s':>10} | {'step ms':>15} | {'sense':>11} {'exchange':>11} {'chain':>11} "
           f"{'move':>11} | {'in-process':>10} {'ratio':>6} | same paths | recorded step ms (overhead) | "
-          f"insecure step ms (security costs) | "
+          f"insecure step ms (security costs) | live view step ms (viewer costs, KB/step) | "
           f"{'CPU ms/step':>11} {'cores':>5} {'hops':>5} {'ms/hop':>6} {'RSS MB max/med':>14} {'rx B/msgs':>11}")
 
 
@@ -227,7 +299,7 @@ def format_row(r: SwarmRow) -> str:
     ratio = r.median["step_ms"] / r.sim_step_ms if r.sim_step_ms > 0 else float("nan")
     line = (f"{r.robots:>6} {r.startup_s:>10.2f} | {mp('step_ms'):>15} | {mp('sense'):>11} {mp('exchange'):>11} "
             f"{mp('chain_ms'):>11} {mp('move_ms'):>11} | {r.sim_step_ms:>10.2f} {ratio:>6.1f} | "
-            f"{'yes' if r.identical else 'NO':>10} | {recorded_text(r)} | {security_text(r)} | "
+            f"{'yes' if r.identical else 'NO':>10} | {recorded_text(r)} | {security_text(r)} | {viewer_text(r)} | "
             f"{r.cpu_ms_per_step:>11.1f} {cores_text(r):>5} {r.hops:>5g} {r.chain_ms_per_hop:>6.2f} {f'{r.rss_max_mb:.0f}/{r.rss_median_mb:.0f}':>14} {rx_text(r):>11}")
     return line + (f" | FAILED: {r.failed}" if r.failed else "")
 
@@ -256,6 +328,16 @@ def security_text(r: SwarmRow) -> str:
     return text if r.pairs <= 1 else f"{text}, {r.pairs} pairs"
 
 
+def viewer_text(r: SwarmRow) -> str:
+    """The watched runs' median step and what the live viewer adds (over ``r.view_pairs`` pairs)."""
+    if r.viewed_step_ms is None or r.unviewed_step_ms is None:
+        return "-"
+    more = r.viewed_step_ms / r.unviewed_step_ms - 1
+    cpu = "" if r.view_cpu_ms is None else f", viewer CPU {r.view_cpu_ms:.1f} ms/step"
+    return (f"{r.viewed_step_ms:.1f} ({100 * more:+.1f} %, {r.view_kb_per_step:.0f} KB/step{cpu}"
+            f"{f', {r.view_pairs} pairs' if r.view_pairs > 1 else ''})")
+
+
 def _beside(other: float | None, step: float, reverse: bool = False) -> str:
     """``other`` ms and, in %, how much longer ``step`` is (``reverse``) or ``other`` is than ``step``."""
     if other is None:
@@ -277,7 +359,8 @@ def write(rows: list[SwarmRow], out: Path, algorithm: str, map_spec: str, chains
                     "wall_ms_per_step",
                     "cpu_total_s", *[f"{k}_per_robot_step" for k in RX_KEYS], "rss_max_mb", "rss_median_mb",
                     "chain_hops", "chain_ms_per_hop", "failed", "chains", "secure", "insecure_step_median_ms",
-                    "secured_step_median_ms", "security_pairs"])
+                    "secured_step_median_ms", "security_pairs", "viewed_step_median_ms", "unviewed_step_median_ms",
+                    "view_pairs", "view_kb_per_step", "view_cpu_ms_per_step"])
         for r in rows:
             split = r.cpu_split_ms or {}
             w.writerow([r.robots, r.steps, f"{r.startup_s:.3f}", *[f"{r.median[k]:.3f}" for k in PHASES],
@@ -289,7 +372,9 @@ def write(rows: list[SwarmRow], out: Path, algorithm: str, map_spec: str, chains
                         _num(r.cpu_total_s), *[_num((r.rx or {}).get(k), ".1f") for k in RX_KEYS],
                         _num(r.rss_max_mb, ".1f"), _num(r.rss_median_mb, ".1f"), _num(r.hops, "g"),
                         _num(r.chain_ms_per_hop), r.failed or "", r.chains, r.secure,
-                        _num(r.insecure_step_ms), _num(r.secured_step_ms), r.pairs])
+                        _num(r.insecure_step_ms), _num(r.secured_step_ms), r.pairs, _num(r.viewed_step_ms),
+                        _num(r.unviewed_step_ms), r.view_pairs, _num(r.view_kb_per_step, ".1f"),
+                        _num(r.view_cpu_ms, ".2f")])
     (out / "swarm.json").write_text(json.dumps({"algorithm": algorithm, "map": map_spec, "chains": chains,
                                                 "rows": [_jsonable(r.__dict__) for r in rows]}, indent=1))
     (out / "swarm.md").write_text(markdown(rows, algorithm, map_spec, chains))
@@ -311,6 +396,7 @@ def markdown(rows: list[SwarmRow], algorithm: str, map_spec: str, chains: str = 
         return f"{r.median[k]:.1f} / {r.p95[k]:.1f}"
 
     steps = sorted({r.steps for r in rows})
+    viewed = any(r.view_pairs for r in rows)
     chain, hops = ("", "") if chains == "single" else (
         f", `--chains {chains}`", "; chain hops = the critical path of a step's decisions in robots (median)")
     lines = [f"`swarm bench --swarm` ({algorithm}{chain}, `{map_spec}`, {', '.join(map(str, steps))} steps; ms median "
@@ -318,15 +404,15 @@ def markdown(rows: list[SwarmRow], algorithm: str, map_spec: str, chains: str = 
              f"rx = received per robot per step{hops})", "",
              "| robots | up and ready | swarm step | sense | exchange | decision chain | move | in-process step | "
              "CPU per step (cores busy) | chain hops | chain per hop | robot peak RSS max / median | rx bytes / msgs | "
-             "same paths as `sim` | --insecure step (security costs) |",
-             "|" + "---|" * 15]
+             "same paths as `sim` | --insecure step (security costs) |" + (" live view step (viewer costs) |" if viewed else ""),
+             "|" + "---|" * (16 if viewed else 15)]
     for r in rows:
         same = "yes" if r.identical else ("failed: " + r.failed if r.failed else "no")
         lines.append(f"| {r.robots} | {r.startup_s:.2f} s | {mp(r, 'step_ms')} | {mp(r, 'sense')} | "
                      f"{mp(r, 'exchange')} | {mp(r, 'chain_ms')} | {mp(r, 'move_ms')} | {r.sim_step_ms:.2f} | "
                      f"{r.cpu_ms_per_step:.1f} ms ({cores_text(r)}) | {r.hops:g} | {r.chain_ms_per_hop:.2f} ms | "
                      f"{r.rss_max_mb:.0f} / {r.rss_median_mb:.0f} MB | {rx_text(r).replace('/', ' / ')} | {same} | "
-                     f"{security_text(r)} |")
+                     f"{security_text(r)} |" + (f" {viewer_text(r)} |" if viewed else ""))
     return "\n".join(lines) + "\n"
 
 
@@ -337,6 +423,8 @@ def run(args: argparse.Namespace) -> int:
         raise BenchError("--swarm-robots must be >= 1 and --swarm-steps >= 1")
     if args.swarm_pairs < 1:
         raise BenchError(f"--swarm-pairs must be >= 1, got {args.swarm_pairs}")
+    if args.swarm_foxglove < 0:
+        raise BenchError(f"--swarm-foxglove must be >= 0, got {args.swarm_foxglove}")
     if args.swarm_deadline is not None and not args.swarm_deadline > 0:
         raise BenchError(f"--swarm-deadline must be > 0, got {args.swarm_deadline}")
     algorithms = resolve_algorithms(args.algorithms, ["proposed"])
@@ -352,7 +440,8 @@ def run(args: argparse.Namespace) -> int:
         print(HEADER)
         run_swarm_bench(tuple(sizes), args.swarm_steps, algorithm, out_dir(Path(args.out), algorithm, config),
                         map_spec=args.swarm_map, config=config, record=args.swarm_record,
-                        deadline_s=args.swarm_deadline, security=args.swarm_security, pairs=args.swarm_pairs)
+                        deadline_s=args.swarm_deadline, security=args.swarm_security, pairs=args.swarm_pairs,
+                        view_pairs=args.swarm_foxglove, view_client=args.swarm_foxglove_client)
     where = "<algorithm>" + (f"-{config.chains}" if local else "")
     print(f"wrote {Path(args.out)}/{where}/swarm.csv, swarm.json, swarm.md; {time.perf_counter() - t0:.1f} s")
     return 0

@@ -9,9 +9,10 @@ from __future__ import annotations
 import argparse
 import ipaddress
 import logging
+import socket
 import sys
 
-from swarm.net.commands import check_run_id, endpoints
+from swarm.net.commands import check_fps, check_run_id, endpoints, foxglove_address
 from swarm.net.credentials import Authority, CredentialError, private_dir
 from swarm.net.transport import parse_endpoint, scheme_of
 from swarm.net.faults import FaultSpecError, parse_fault
@@ -56,6 +57,21 @@ def check_security(args: argparse.Namespace) -> None:
             raise OptionError(f"--keep-credentials: {e}") from None
 
 
+def check_foxglove(value: str) -> tuple[str, int]:
+    """--foxglove's address, checked to be free now (OptionError if not): a port in use would
+    otherwise end the launch only once its router and recorder are up."""
+    host, port = foxglove_address(value)
+    family = socket.AF_INET6 if ":" in host else socket.AF_INET
+    with socket.socket(family, socket.SOCK_STREAM) as s:
+        s.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+        try:
+            s.bind((host, port))
+        except OSError as e:
+            raise OptionError(f"--foxglove {value}: cannot listen on {host}:{port} ({e.strerror or e}); pick "
+                              "another port, e.g. --foxglove 127.0.0.1:8766") from None
+    return host, port
+
+
 def write_outputs(args: argparse.Namespace, result, scenario, config, run_id: str, record: str | None,
                   announce: bool = False) -> str:
     """The run result JSON and Fig. 5 where --json / --plot / the defaults say; what was written."""
@@ -70,7 +86,8 @@ def write_outputs(args: argparse.Namespace, result, scenario, config, run_id: st
         plot_out = args.plot or f"out/launch/{run_id}.png"
         snapshots = bin_snapshots_from_paths(scenario.grid.obstacles, result.path_arrays(), config,
                                              {min(10, result.steps), result.steps})
-        plot_fig5(scenario.grid.obstacles, result.path_arrays(), snapshots, plot_out, scenario.targets, result.summary())
+        plot_fig5(scenario.grid.obstacles, result.path_arrays(), snapshots, plot_out, scenario.targets,
+                  result.summary(scenario.grid.obstacles))
         written.append(plot_out)
         if announce:
             print(f"plot: {plot_out}")
@@ -93,11 +110,14 @@ def run(args: argparse.Namespace) -> int:
         raise OptionError(str(e)) from None
     if args.deadline is not None and args.deadline <= 0:
         raise OptionError(f"--deadline must be > 0, got {args.deadline}")
+    foxglove = check_foxglove(args.foxglove) if args.foxglove else None
+    fps = check_fps(args.foxglove_fps) if foxglove else None
     run_id = check_run_id(args.run) if args.run else new_run_id()
     record = None if args.no_record else (args.record or f"recordings/{run_id}.mcap")
     check_output(record, "--record", (".mcap",))
     sup = Supervisor(scenario, args.algorithm, config, args.listen, args.external_robots, run_id,
-                     deadline_s=args.deadline, join_timeout_s=args.join_timeout,
+                     deadline_s=args.deadline, join_timeout_s=args.join_timeout, foxglove=foxglove,
+                     foxglove_fps=fps,
                      progress=sys.stderr.isatty() and not args.quiet, record=record, faults=faults,
                      secure=not args.insecure, ca_dir=args.credentials, keep_credentials=args.keep_credentials)
     install_signal_handlers()
@@ -116,7 +136,7 @@ def run(args: argparse.Namespace) -> int:
         print(f"swarm launch: stopped ({signal_name}) after step {partial.steps} of {scenario.steps}; all "
               f"processes ended; the partial result (\"interrupted\": true): {where}", file=sys.stderr)
         return 130
-    print(result.summary())
+    print(result.summary(scenario.grid.obstacles))
     if record:
         print(f"recording: {record}")
     write_outputs(args, result, scenario, config, run_id, record, announce=True)

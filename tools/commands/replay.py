@@ -3,8 +3,10 @@
 from __future__ import annotations
 
 import argparse
+import sys
+import threading
 
-from swarm.net.commands import endpoints
+from swarm.net.commands import endpoints, foxglove_address
 from swarm.planners.config import OptionError
 from tools import replay
 from tools.recording import RecordingError, step_ranges
@@ -18,6 +20,10 @@ def run(args: argparse.Namespace) -> int:
         if not args.listen.startswith("tcp/"):
             raise OptionError(f"--listen {args.listen}: a replay's bus is a plain local one, tcp/IP:PORT (the "
                               "recorded messages keep their signatures)")
+    if args.foxglove is not None:
+        if args.verify or args.listen:
+            raise OptionError("--foxglove serves the recording to Foxglove: drop --verify/--listen")
+        return serve_foxglove(args.file, *foxglove_address(args.foxglove))
     try:
         rec = replay.load(args.file)
         if args.verify:
@@ -50,3 +56,28 @@ def verify(file: str, rec) -> int:
     handed = f"{v.parts} parts" if v.parts else f"{v.tokens} tokens"  # local chains hand on parts
     print(f"{file}: {v.decisions} decisions and {handed} re-run with the core: {verdict}{skipped}{tail}")
     return 0 if v.ok else 1
+
+
+def serve_foxglove(file: str, host: str, port: int) -> int:
+    """`replay --foxglove`: serve until Ctrl-C (exit 0); a port in use or an unusable file is
+    one line and exit 2."""
+    from tools.foxglove import player
+
+    stop = threading.Event()
+
+    def ready(bound: int, summary) -> None:
+        print(f"{file}: {summary.steps} steps of run {summary.run or '?'} ({summary.robots} robots) served to "
+              f"Foxglove at ws://{host}:{bound} with playback controls (Open connection > Foxglove WebSocket; "
+              "layout: tools/foxglove/layout.json); Ctrl-C to stop", file=sys.stderr, flush=True)
+
+    try:
+        player.serve(file, host, port, stop=stop, on_ready=ready)
+    except KeyboardInterrupt:
+        stop.set()
+    except RecordingError as e:
+        raise OptionError(str(e).splitlines()[0]) from None
+    except RuntimeError as e:
+        raise OptionError(f"--foxglove {host}:{port}: cannot listen there ({e})") from None
+    except OSError as e:
+        raise OptionError(f"{e.filename or file}: {e.strerror or e}") from None
+    return 0

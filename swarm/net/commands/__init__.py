@@ -52,3 +52,30 @@ def credentials_for(directory: str | None, role: str, endpoints: list[str], chec
         return Credentials.of(Path(directory), role, check)
     except CredentialError as e:
         raise OptionError(f"--credentials: {e}") from None
+
+
+FOXGLOVE_HOST = "127.0.0.1"  # a --foxglove PORT alone listens here
+
+
+def foxglove_address(value: str) -> tuple[str, int]:
+    """``[HOST:]PORT`` of a Foxglove WebSocket server (--foxglove): host 127.0.0.1 unless given,
+    an IP address (the server binds it), port 1-65535."""
+    import ipaddress
+
+    host, _, port = value.rpartition(":")
+    host = host.strip("[]") or FOXGLOVE_HOST
+    try:
+        ipaddress.ip_address(host)
+    except ValueError:
+        raise OptionError(f"--foxglove {value}: {host!r} is not an IP address (e.g. 127.0.0.1:8765, or a port "
+                          "alone)") from None
+    if not port.isdigit() or not 1 <= int(port) <= 65535:
+        raise OptionError(f"--foxglove {value}: expected [HOST:]PORT with a port 1-65535, e.g. 127.0.0.1:8765")
+    return host, int(port)
+
+
+def check_fps(fps: float) -> float:
+    """A live view's frame rate (--fps / --foxglove-fps): steps drawn a second, 0.1-1000."""
+    if not 0.1 <= fps <= 1000:
+        raise OptionError(f"the live view's frame rate must be 0.1-1000 steps a second, got {fps:g}")
+    return fps

@@ -19,6 +19,7 @@ import pytest
 from tests.conftest import ROOT, swarm_roles
 
 HEAVY = ("numba", "mcap", "matplotlib")
+VIEW = ("foxglove", "websockets")  # the live view's: only the viewer (and the tools) import them
 
 #: the shared libraries by which a process that imported them shows it (mcap is pure Python: its
 #: compression libraries stand for it)
@@ -38,6 +39,12 @@ def imported_by(code: str) -> set[str]:
                                     "swarm.net.commands.world"])
 def test_process_modules_import_no_tools(module):
     loaded = imported_by(f"import {module}")
+    assert not loaded & {*HEAVY, *VIEW, "tools"}, sorted(loaded & {*HEAVY, *VIEW, "tools"})
+
+
+def test_the_viewer_imports_the_sdk_only():
+    loaded = imported_by("import swarm.net.commands.view")
+    assert "foxglove" in loaded
     assert not loaded & {*HEAVY, "tools"}, sorted(loaded & {*HEAVY, "tools"})
 
 

@@ -51,6 +51,22 @@ def test_security_pairs_alternate_and_take_medians(tmp_path, capsys):
     assert r["secure"] is False and r["insecure_step_ms"] is None and r["pairs"] == 0
 
 
+def test_live_view_runs_alternate_abba_and_report_the_viewer(tmp_path, capsys):
+    """--swarm-foxglove 2: the row's run, then watched, watched, unwatched (ABBA), a client in a
+    process of its own; the medians, the viewer's CPU and what the client received."""
+    code = main(["bench", "--swarm", "--swarm-robots", "2", "--swarm-steps", "30", "--swarm-map", "random:20x20:seed=2",
+                 "--swarm-security", "on", "--swarm-foxglove", "2", "--out", str(tmp_path)])
+    assert code == 0
+    (r,) = json.loads((tmp_path / "proposed" / "swarm.json").read_text())["rows"]
+    assert r["view_pairs"] == 2 and len(r["view_runs_ms"]["viewed"]) == len(r["view_runs_ms"]["unviewed"]) == 2
+    assert r["viewed_step_ms"] > 0 and r["unviewed_step_ms"] > 0 and r["view_cpu_ms"] > 0
+    assert r["view_kb_per_step"] > 0  # the client saw the run
+    out = capsys.readouterr().out
+    assert "KB/step, viewer CPU" in out and "2 pairs" in out
+    assert "live view step (viewer costs)" in (tmp_path / "proposed" / "swarm.md").read_text()
+    assert main(["bench", "--swarm", "--swarm-foxglove", "-1"]) == 2
+
+
 def test_swarm_rows_show_what_is_missing_and_failures():
     """No rx counts: "—"; a size whose run failed keeps its one-line reason in every output."""
     nan = float("nan")

@@ -107,8 +107,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
            help="both (default): every size secured (mutual TLS, access control, signed messages, as `swarm launch`) "
                 "and --insecure, with the difference; on / off: one of them")
     option(w, "--swarm-pairs", modes=(SWARM,), type=int, default=1, metavar="N",
-           help="with --swarm-security both: N alternating secured / --insecure pairs per size (default 1; one pair "
-                "differs by as much as two runs of one mode: take a few)")
+           help="with --swarm-security both: N secured / --insecure pairs per size, in the order ABBA (default 1; one "
+                "pair differs by as much as two runs of one mode: take a few)")
     option(w, "--swarm-foxglove", modes=(SWARM,), type=int, default=0, metavar="N",
            help="also run every size N times watched live (`launch --foxglove` and a Foxglove client subscribed to "
                 "every channel), alternating with unwatched runs, and report what the live view costs (default 0: off)")

@@ -18,8 +18,8 @@ messages a robot receives per step when the robots report them (``rx_bytes``/``r
 step timing; "—" otherwise). A size whose run fails is a row with its one-line reason; the next
 size still runs. Security (``--swarm-security``): every size runs secured, as `swarm launch` does
 by default (mutual TLS, the router's access control, signed messages), and by default once more
-``--insecure`` right after (``--swarm-pairs N``: N alternating pairs, the medians of each mode's
-median steps), so that the row shows what security costs. The swarm and the
+``--insecure`` (``--swarm-pairs N``: N pairs in the order ABBA, the medians of each mode's median
+steps), so that the row shows what security costs. The swarm and the
 in-process run get the same configuration (``--chains`` included); with ``--chains local`` the files go to ``<out>/<algorithm>-local/``, so that they do
 not replace the single chain's. The live view (``--swarm-foxglove N``): N alternating pairs of runs
 with `launch --foxglove` and a Foxglove client in a process of its own (tools.foxglove.client),
@@ -128,7 +128,7 @@ def measure(robots: int, steps: int, algorithm: str, map_spec: str,
             deadline_s: float | None = None, security: str = "on", pairs: int = 1, view_pairs: int = 0,
             view_client: str = "layout") -> SwarmRow:
     """One size: the swarm (secured unless ``security`` is "off"; with "both" also --insecure,
-    right after, for the difference: ``pairs`` alternating pairs, the first secured run being the
+    for the difference: ``pairs`` pairs in the order :func:`abba`, the first secured run being the
     row's), with ``record_dir`` once more with the recorder on, and with ``view_pairs`` that many
     pairs watched live and not."""
     scenario = build_scenario(map_spec, robots=robots, steps=steps, seed=robots)
@@ -164,17 +164,24 @@ def measure(robots: int, steps: int, algorithm: str, map_spec: str,
     return row
 
 
+def abba(pairs: int) -> str:
+    """The kinds of the runs that follow a row's own run (kind A) in a comparison of ``pairs``
+    pairs: B B A A B B ..., so that a box that slows down or speeds up over the minutes they
+    take weighs on both kinds alike (A B A B ... puts every B later than its A)."""
+    return ("BBAA" * pairs)[:2 * pairs - 1]
+
+
 def security_pairs(row: SwarmRow, scenario, algorithm: str, config: PlannerConfig, deadline_s: float | None,
                    pairs: int) -> None:
-    """``pairs`` alternating --insecure and secured runs (the row's own run is the first secured
-    one) into ``row``: the median of each mode's median steps. One pair differs by as much as two
-    runs of one mode on a shared box; the medians of several are what to read."""
+    """``pairs`` secured runs (the row's own is the first) and as many --insecure ones, in the
+    order :func:`abba`, into ``row``: the median of each mode's median steps. One pair differs by
+    as much as two runs of one mode on a shared box; the medians of several are what to read."""
     secured, insecure = [row.median["step_ms"]], []
     try:
-        for k in range(pairs):
-            insecure.append(median_step_ms(swarm_run(scenario, algorithm, None, config, deadline_s, secure=False)[0]))
-            if k + 1 < pairs:
-                secured.append(median_step_ms(swarm_run(scenario, algorithm, None, config, deadline_s)[0]))
+        for kind in abba(pairs):
+            secure = kind == "A"
+            step = median_step_ms(swarm_run(scenario, algorithm, None, config, deadline_s, secure=secure)[0])
+            (secured if secure else insecure).append(step)
     except LaunchError as e:
         log.warning("swarm bench: %d robots, a security pair failed: %s", row.robots, e)
     if insecure:
@@ -211,14 +218,12 @@ def watched_run(scenario, algorithm: str, config: PlannerConfig, deadline_s: flo
 
 def viewer_pairs(row: SwarmRow, scenario, algorithm: str, config: PlannerConfig, deadline_s: float | None,
                  pairs: int, client: str = "layout") -> None:
-    """``pairs`` runs watched live and as many not (the row's own run is the first of those) into
-    ``row``: the medians of each kind's median steps. They go in the order ABBA (unwatched,
-    watched, watched, unwatched, ...), so that a box that slows down or speeds up over the
-    minutes they take weighs on both kinds alike."""
+    """``pairs`` runs watched live and as many not (the row's own run is the first of those), in
+    the order :func:`abba`, into ``row``: the medians of each kind's median steps."""
     plain, viewed, kb, cpu = [row.median["step_ms"]], [], [], []
     try:
-        for kind in ("VVPP" * pairs)[:2 * pairs - 1]:  # V watched, P not
-            if kind == "P":
+        for kind in abba(pairs):  # B watched, A not
+            if kind == "A":
                 plain.append(median_step_ms(swarm_run(scenario, algorithm, None, config, deadline_s, row.secure)[0]))
                 continue
             sup, got = watched_run(scenario, algorithm, config, deadline_s, row.secure, client)

@@ -55,8 +55,8 @@ from swarm.net import protocol as P
 from swarm.net.recording_format import KIND_LIVELINESS, KIND_SAMPLE, MAP_ATTACHMENT
 from swarm.planners.config import config_from_dict
 from swarm.sim import bin_snapshots_from_paths
-from tools.plots import (activity_legend, draw_activity, draw_trajectories, figure, robot_colour, robot_legend, save,
-                         unsensed_obstacles)
+from tools.plots import (activity_legend, draw_activity, draw_trajectories, figure, integer_ticks, robot_colour,
+                         robot_legend, save, unsensed_obstacles)
 from tools.recording import (Logged, Provenance, Recording, RecordingError, RunIndex, Track, inside_of,
                              read_recording, run_result, run_state, track_of, trusted_result)
 from world.maps import GridMap, load_map, reachable_mask
@@ -67,6 +67,7 @@ PHASES = P.PHASES  # sense, exchange, token, decide (MoveMsg.timing also has the
 LOG_TIMINGS = ("step_to_last_move_ms", "step_to_next_step_ms")
 MAX_LISTED = 50  # missing / duplicate seq numbers listed per sender
 DPI = 100  # of the --plots PNGs
+LEVELS = (95, 99, 100)  # free coverage, %: steps_to says when each was first reached
 
 Cell = tuple[int, int]
 
@@ -140,8 +141,6 @@ def _params(rec: Recording) -> dict[str, Any]:
         return {}
     return params if isinstance(params, dict) else {}
 
-
-# ------------------------------------------------------------------------------ the run result
 
 # ------------------------------------------------------------------------------ paths
 
@@ -364,8 +363,7 @@ def analyse_recording(rec: Recording) -> Analysis:
         "revisit": M.team_revisit_rate(paths),
         "distance": float(sum(e["distance"] for e in robots)),
         "turns": int(sum(e["turns"] for e in robots)),
-        "steps_to": {"95": M.steps_to(cov.free, 0.95), "99": M.steps_to(cov.free, 0.99),
-                     "100": M.steps_to(cov.free, 1.0), "curve": "free"},
+        "steps_to": {**{str(p): M.steps_to(cov.free, p / 100) for p in LEVELS}, "curve": "free"},
         "timing": _timing(index, events, steps, n, done),
         **_bus(index),
         "provenance": _provenance(rec.provenance, index),
@@ -514,20 +512,13 @@ def default_at(steps: int) -> list[int]:
     return sorted({min(10, steps), steps})
 
 
-#: The free coverage levels of ``steps_to``, each drawn as a named line: (percent, colour, style).
-LEVELS = ((95, "tab:green", ":"), (99, "tab:purple", "-."), (100, "tab:red", "--"))
+#: How each level of ``steps_to`` is drawn in coverage.png: percent -> (colour, line style).
+LEVEL_STYLES = dict(zip(LEVELS, (("tab:green", ":"), ("tab:purple", "-."), ("tab:red", "--"))))
 
 
 def _plot_title(a: Analysis) -> str:
     d = a.doc
     return f"{d['algorithm']}, {len(a.paths)} robots, {d['map']['source']}"
-
-
-def _integer_steps(ax: Any) -> None:
-    """Steps are whole numbers: no 2.5 on a step axis."""
-    from matplotlib.ticker import MaxNLocator
-
-    ax.xaxis.set_major_locator(MaxNLocator(integer=True))
 
 
 def trajectories_figure(a: Analysis) -> Any:
@@ -541,7 +532,7 @@ def trajectories_figure(a: Analysis) -> Any:
 
 def _level_lines(ax: Any, a: Analysis) -> None:
     """The 95/99/100 % lines, each named with the step the free coverage first reached it."""
-    for level, colour, style in LEVELS:
+    for level, (colour, style) in LEVEL_STYLES.items():
         k = a.doc["steps_to"][str(level)]
         when = f"step {k}" if k is not None else "not reached"
         ax.axhline(level, color=colour, linestyle=style, linewidth=1.0, zorder=0, label=f"{level} % of free cells: {when}")
@@ -559,7 +550,7 @@ def coverage_figure(a: Analysis) -> Any:
     ax.plot(ks, 100 * np.asarray(d["coverage"]), "-", label="coverage (all cells)")
     ax.plot(ks, 100 * np.asarray(a.free_coverage), "--", label="free coverage (reachable)")
     _level_lines(ax, a)
-    _integer_steps(ax)
+    integer_ticks(ax.xaxis)
     ax.set_xlabel("step")
     ax.set_ylabel("coverage %")
     ax.set_ylim(0, 102)
@@ -574,7 +565,7 @@ def bin_figure(a: Analysis, k: int, Q: np.ndarray, vmin: float, vmax: float) -> 
     fig, axes = figure((7.2, 7.2))
     ax = axes[0, 0]
     hidden = unsensed_obstacles(a.obstacles, a.paths, k)
-    draw_activity(fig, ax, Q, f"BIN activity, step {k}: {_plot_title(a)}", vmin, vmax, hidden)
+    draw_activity(fig, ax, Q, f"BIN activity, step {k}: {_plot_title(a)}", vmin, vmax, hidden, legend=False)
     size = float(np.clip(160 / max(Q.shape), 6.0, 10.0))
     robots = []
     for i, p in enumerate(a.paths):
@@ -582,7 +573,7 @@ def bin_figure(a: Analysis, k: int, Q: np.ndarray, vmin: float, vmax: float) -> 
             ax.plot(p[k, 1], p[k, 0], "o", color="k", markersize=size + 2.5, zorder=5)  # a ring on pale cells
             robots += ax.plot(p[k, 1], p[k, 0], "o", color=robot_colour(i, len(a.paths)), markersize=size,
                               markeredgecolor="w", markeredgewidth=1.6, zorder=6, label=f"robot {i}")
-    activity_legend(ax, hidden, robots)  # replaces draw_activity's legend, robots added
+    activity_legend(ax, hidden, robots)
     return fig
 
 
@@ -600,7 +591,7 @@ def latency_figure(a: Analysis) -> Any:
         bottom += v
     step_ms = np.asarray([np.nan if y is None else y for y in t["step_to_next_step_ms"]], dtype=float)
     ax.plot(x, step_ms, "k.-", label="step event to next (log time)")
-    _integer_steps(ax)
+    integer_ticks(ax.xaxis)
     ax.set_xlabel("step")
     ax.set_ylabel("ms")
     ax.set_title(f"per-step latency: {_plot_title(a)}")
@@ -617,8 +608,7 @@ def write_plots(a: Analysis, out_dir: str | Path, at: list[int] | None = None) -
         config = config_from_dict(a.params)
     except (ValueError, TypeError) as e:
         raise AnalyseError(f"{a.doc['file']}: the recorded parameters do not load: {e}") from None
-    out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
+    out = Path(out_dir)  # (save makes the folder)
     written = [save(trajectories_figure(a), out / "trajectories.png", DPI),
                save(coverage_figure(a), out / "coverage.png", DPI)]
     snapshots = bin_snapshots_from_paths(a.obstacles, a.paths, config, at)
@@ -636,7 +626,7 @@ def compare_coverage_figure(a: Analysis, b: Analysis) -> Any:
     for tag, x, style in (("A", a, "-"), ("B", b, "--")):
         ax.plot(np.arange(x.steps + 1), 100 * np.asarray(x.doc["coverage"]), style,
                 label=f"{tag}: {x.label} ({x.doc['algorithm']})")
-    _integer_steps(ax)
+    integer_ticks(ax.xaxis)
     ax.set_xlabel("step")
     ax.set_ylabel("coverage % (all cells)")
     ax.set_ylim(0, 102)
@@ -659,7 +649,6 @@ def compare_trajectories_figure(a: Analysis, b: Analysis) -> Any:
 
 def write_compare_plots(a: Analysis, b: Analysis, out_dir: str | Path) -> list[Path]:
     out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
     return [save(compare_coverage_figure(a, b), out / "compare_coverage.png", DPI),
             save(compare_trajectories_figure(a, b), out / "compare_trajectories.png", DPI)]
 

@@ -15,7 +15,7 @@ from __future__ import annotations
 
 import logging
 import os
-from collections.abc import Callable
+from collections.abc import Callable, Iterable, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -220,8 +220,9 @@ def _notes(run: _Run, scene: Scene) -> list[Feed]:
     return out
 
 
-def scene_of(run: _Run) -> list[Out]:
-    """Everything the scene draws of the run, in log-time order."""
+def scene_of(run: _Run) -> Iterator[Out]:
+    """Everything the scene draws of the run, in log-time order, drawn as it is consumed (the
+    messages of a long run with large grids need not all be held at once)."""
     scene = Scene(run.obstacles, _planner_config(run).bin)
     meta = {**run.rec.meta, "run": run.rec.run or "?"}
     feeds: list[Feed] = [(run.first_time, -1, 0, lambda: scene.start(run.first_time, meta,
@@ -230,7 +231,7 @@ def scene_of(run: _Run) -> list[Out]:
     for k in range(len(run.steps)):
         feeds += _step_feeds(run, scene, k)
     feeds.sort(key=lambda f: f[:3])
-    return [out for *_, draw in feeds for out in draw()]
+    return (out for *_, draw in feeds for out in draw())
 
 
 # ------------------------------------------------------------------------------ the export
@@ -261,7 +262,7 @@ class ExportSummary:
                 f"({self.robots} robots): {core}, /robot*/vbin {vbin}{plans}{state}")
 
 
-def write_scene(outs: list[Out], out: Path, metadata: dict[str, str]) -> dict[str, int]:
+def write_scene(outs: Iterable[Out], out: Path, metadata: dict[str, str]) -> dict[str, int]:
     """Write ``outs`` with the SDK's MCAP writer, atomically (a temporary file renamed);
     topic -> messages written."""
     out.parent.mkdir(parents=True, exist_ok=True)

@@ -72,15 +72,20 @@ def robot_colour(i: int, n: int) -> Any:
     return plt.get_cmap("turbo")(i / max(n - 1, 1))
 
 
-def cell_axes(ax: Any, shape: tuple[int, int]) -> None:
-    """Rows and columns are whole cells: integer ticks, "row"/"col" labels, row 0 at the top."""
+def integer_ticks(axis: Any) -> None:
+    """Whole numbers only on ``axis`` (cells, steps): no 2.5."""
     from matplotlib.ticker import MaxNLocator
 
+    axis.set_major_locator(MaxNLocator(integer=True))
+
+
+def cell_axes(ax: Any, shape: tuple[int, int]) -> None:
+    """Rows and columns are whole cells: integer ticks, "row"/"col" labels, row 0 at the top."""
     h, w = shape
     ax.set_xlim(-0.5, w - 0.5)
     ax.set_ylim(h - 0.5, -0.5)
-    ax.xaxis.set_major_locator(MaxNLocator(integer=True))
-    ax.yaxis.set_major_locator(MaxNLocator(integer=True))
+    integer_ticks(ax.xaxis)
+    integer_ticks(ax.yaxis)
     ax.set_xlabel("col")
     ax.set_ylabel("row")
 
@@ -166,9 +171,10 @@ def robot_legend(ax: Any) -> Any:
 
 
 def draw_activity(fig: Any, ax: Any, Q: np.ndarray, title: str, vmin: float = -0.5, vmax: float = 0.4,
-                  hidden: np.ndarray | None = None) -> None:
+                  hidden: np.ndarray | None = None, legend: bool = True) -> None:
     """A BIN activity heatmap on the fixed scale [-D, B] (the default BIN), so figures compare;
-    ``hidden`` obstacle cells (never sensed) are hatched grey, apart from free cells to search."""
+    ``hidden`` obstacle cells (never sensed) are hatched grey, apart from free cells to search
+    (named in a legend unless the caller draws its own)."""
     h, w = Q.shape
     im = ax.imshow(Q, cmap="viridis", vmin=vmin, vmax=vmax, origin="upper")
     cax = ax.inset_axes((1.04, 0.0, 0.045, 1.0))  # exactly as tall as the map
@@ -181,7 +187,8 @@ def draw_activity(fig: Any, ax: Any, Q: np.ndarray, title: str, vmin: float = -0
         edges_c, edges_r = np.arange(w + 1) - 0.5, np.arange(h + 1) - 0.5
         ax.pcolor(edges_c, edges_r, np.ma.masked_where(~hidden, np.ones(Q.shape)), cmap=ListedColormap([HIDDEN_COLOUR]),
                   hatch=HIDDEN_HATCH, edgecolor="0.35", linewidth=0, zorder=2)
-    activity_legend(ax, hidden)
+    if legend:
+        activity_legend(ax, hidden)
 
 
 def activity_legend(ax: Any, hidden: np.ndarray | None, extra: list[Any] | None = None) -> Any | None:

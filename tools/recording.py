@@ -275,13 +275,6 @@ class RunIndex:
                     out.update(range(min(steps[a], steps[b]), max(steps[a], steps[b]) + 1))
         return out
 
-    def contiguous_events(self) -> list[Logged[P.StepMsg]]:
-        """The step events of steps 0, 1, ... up to the first one missing."""
-        out: list[Logged[P.StepMsg]] = []
-        while (s := self.steps.get(len(out))) is not None and s.event is not None:
-            out.append(s.event)
-        return out
-
 
 def sender_of_invalid(data: bytes, run: str, prov: Provenance) -> tuple[str, int] | str:
     """(sender, seq) of a sample that did not validate but is still an envelope of the run (signed

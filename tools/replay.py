@@ -210,7 +210,7 @@ def verify(rec: Recording) -> Verification:
                 out.stopped = (f"{planner.name} keeps a memory from step to step that the recording does not hold: "
                                f"its decisions after the gap cannot be re-run")
                 break
-            if inputs.state is None or inputs.state.step != k:
+            if inputs.state is None:  # (the index files a state under its own step)
                 out.unverified.append(k)
                 continue
             for i in range(n):

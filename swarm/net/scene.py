@@ -59,6 +59,7 @@ from foxglove.messages import (Color, CubePrimitive, Duration, Grid, KeyValuePai
 from swarm.core.belief import Belief, Observation
 from swarm.core.bin import BinParams
 from swarm.core.geometry import window_slices
+from swarm.core.metrics import reachable_from
 from swarm.core.route_plan import PLAN_KEY, RoutePlan
 from swarm.net import protocol as P
 
@@ -78,7 +79,7 @@ STATS_SCHEMA: dict[str, Any] = {
         "timestamp": {"type": "object", "properties": {"sec": {"type": "integer"}, "nsec": {"type": "integer"}}},
         "step": {"type": "integer", "minimum": 0},
         "coverage": {"type": "number", "description": "searched cells, % of all cells"},
-        "free_coverage": {"type": "number", "description": "searched free cells, % of the free cells"},
+        "free_coverage": {"type": "number", "description": "searched free cells, % of the free cells reachable"},
         "targets_found": {"type": "integer", "minimum": 0},
         "robots_alive": {"type": "integer", "minimum": 0},
     },
@@ -304,6 +305,7 @@ class Scene:
     last_frame: int | None = None
     shown: dict[int, int] = field(default_factory=dict, repr=False)  # robot -> trail cells drawn so far
     ended: bool = False  # the final step or the result came
+    free: np.ndarray | None = field(default=None, repr=False)  # free cells reachable from the starts
     #: whether a topic's messages are wanted (the live view: some client subscribes); what is not
     #: is not built, while the state it would show is kept
     wants: Callable[[str], bool] = field(default=lambda _: True, repr=False)
@@ -407,8 +409,12 @@ class Scene:
                 for i, cell in enumerate(self.positions) if self.alive[i] and i < len(self.plan.routes)]
 
     def stats(self, t: int) -> dict[str, Any]:
+        """The plot's series. Free coverage is SPEC's, as `swarm analyse` and the summary line
+        give it: of the free cells reachable from the starts (the first step's cells)."""
         searched = self.belief.searched
-        free = ~self.obstacles
+        if self.free is None:
+            self.free = ~self.obstacles & reachable_from(self.obstacles, self.positions)
+        free = self.free
         return {"timestamp": {"sec": t // 1_000_000_000, "nsec": t % 1_000_000_000}, "step": self.step,
                 "coverage": round(100.0 * float(searched.mean()), 4),
                 "free_coverage": round(100.0 * float((searched & free).sum()) / max(int(free.sum()), 1), 4),

@@ -95,11 +95,10 @@ class Subscriptions(ServerListener):
 
 
 class Viewer:
-    """A run's bus traffic, drawn: :meth:`listen`, then :meth:`run_loop` until done or stopped
-    (the session is set once the server listens: see :func:`main`)."""
+    """A run's bus traffic, drawn: :meth:`listen`, then :meth:`run_loop` until done or stopped."""
 
-    def __init__(self, session: zenoh.Session | None, run: str, scene: Scene, channels: SceneChannels,
-                 limits: P.Limits, nonce: bytes | None = None) -> None:
+    def __init__(self, session: zenoh.Session, run: str, scene: Scene, channels: SceneChannels,
+                 subscriptions: Subscriptions, limits: P.Limits, nonce: bytes | None = None) -> None:
         self.session, self.run, self.scene, self.channels = session, run, scene, channels
         self.limits, self.nonce = limits, nonce
         self.drops = DropLog("viewer")
@@ -112,7 +111,7 @@ class Viewer:
         self.outs: list[Out] | None = None  # what a pump draws, logged at its end
         self.leaves: list[tuple[float, int, str]] = []  # (when it came, its time, role), not drawn yet
         self.done_at: float | None = None
-        self.subscriptions = Subscriptions()
+        self.subscriptions = subscriptions
         self.first_line: list[Out] = []  # the run's first line, for a client that subscribes to the events later
 
     def ring(self, key: str) -> Any:
@@ -268,15 +267,10 @@ def main(connect: list[str], run: str, host: str, port: int, meta_json: str, map
     scene = Scene(grid.obstacles, config_from_dict(json.loads(meta.get("params", "{}"))).bin,
                   min_frame_ns=int(1e9 / fps))
     context = foxglove.Context()
-    channels = SceneChannels(context)
-    scene.wants = channels.wanted
-    robots = int(meta["robots"]) if meta.get("robots", "").isdigit() else None
-    steps = int(meta["steps"]) if meta.get("steps", "").isdigit() else None
-    viewer = Viewer(None, run, scene, channels, P.Limits(grid.obstacles.shape, robots, steps),
-                    bytes.fromhex(meta["nonce"]) if meta.get("nonce") else None)
+    subscriptions = Subscriptions()
     try:
         server = foxglove.start_server(name=f"binswarm {run}", host=host, port=port, context=context,
-                                       server_listener=viewer.subscriptions)
+                                       server_listener=subscriptions)
     except RuntimeError as e:  # the SDK's error for a port it cannot bind
         log.error("the live view cannot listen on %s:%d: %s", host, port, e)
         return EXIT_CANNOT_SERVE
@@ -286,8 +280,13 @@ def main(connect: list[str], run: str, host: str, port: int, meta_json: str, map
         log.error("%s", e)
         server.stop()
         return 1
-    viewer.session = session
+    channels = SceneChannels(context)
     channels.open(TOPICS)
+    scene.wants = channels.wanted
+    robots = int(meta["robots"]) if meta.get("robots", "").isdigit() else None
+    steps = int(meta["steps"]) if meta.get("steps", "").isdigit() else None
+    viewer = Viewer(session, run, scene, channels, subscriptions, P.Limits(grid.obstacles.shape, robots, steps),
+                    bytes.fromhex(meta["nonce"]) if meta.get("nonce") else None)
     signal.signal(signal.SIGTERM, lambda *_: viewer.stop.set())
     signal.signal(signal.SIGINT, lambda *_: viewer.stop.set())
     try:

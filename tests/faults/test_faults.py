@@ -4,9 +4,6 @@ was made on (`swarm replay --verify` re-runs them all)."""
 
 from __future__ import annotations
 
-import json
-
-
 import numpy as np
 import pytest
 
@@ -162,6 +159,7 @@ def test_recorder_restart_loses_nothing(swarm_runner, tmp_path, step=40):
     """Long enough (250 steps of 40x40) for the new recorder to start while the run goes on: it
     fetches from the publishers' caches what was sent while none ran (the world holds its next
     step until it is back), and the two segments read as one whole run."""
+    from tests.tools.test_export import read_export
     from tools.export import export_foxglove
 
     scenario = ["--map", "random:40x40:seed=4", "--robots", "4", "--seed", "3", "--steps", "250", "--deadline", "4"]
@@ -180,16 +178,9 @@ def test_recorder_restart_loses_nothing(swarm_runner, tmp_path, step=40):
     assert v.ok and v.decisions == 4 * 250 and not v.skipped and v.unverified_tail is None
     out = tmp_path / "fox.mcap"
     export_foxglove(mcap, out)
-    steps = [json.loads(m.data)["step"] for m in _foxglove_messages(out, "/stats")]
+    steps = [m["step"] for _, m in read_export(out)[1]["/stats"]]
     assert steps == list(range(251))  # every step of the run, across the segments
     assert doc == swarm_runner.sim(*scenario[:-2])  # the recorder is not part of the decisions
-
-
-def _foxglove_messages(path, topic: str) -> list:
-    from mcap.reader import make_reader
-
-    with open(path, "rb") as f:
-        return [m for _, _, m in make_reader(f).iter_messages(topics=[topic])]
 
 
 @pytest.mark.parametrize("spec", ["drop:vbin:0.3", "delay:vbin:400"])

@@ -291,9 +291,9 @@ def test_the_index_holds_what_analyse_export_and_replay_read(recorded_run):
     path, result = recorded_run
     rec = read_recording(path)
     index = RunIndex.of(rec)
-    events = index.contiguous_events()
-    assert [e.msg.step for e in events] == list(range(31)) and events[-1].msg.final
-    assert index.events() == dict(enumerate(events))
+    events = index.events()
+    assert sorted(events) == list(range(31)) and events[30].msg.final
+    assert all(e.msg.step == k for k, e in events.items())
     cells = 20 * 20
     for k in range(30):  # per step: the event, and every robot's observation, token and move
         s = index.steps[k]
@@ -304,7 +304,7 @@ def test_the_index_holds_what_analyse_export_and_replay_read(recorded_run):
         order = [t.order for t in s.tokens.values()]
         assert len(s.tokens) == 3 and set(s.tokens) == set(order[0][1:])  # all but the first get one
         assert all(len(t.vbin_q) == cells * 8 for t in s.tokens.values())
-    assert index.done is not None and index.done.msg.result == result and index.done.log_time >= events[-1].log_time
+    assert index.done is not None and index.done.msg.result == result and index.done.log_time >= events[30].log_time
     joined = {key.rsplit("/", 1)[-1] for _, key, alive in index.liveliness if alive}
     assert {"world", "recorder", "robot0", "robot1", "robot2", "robot3"} <= joined
     # the accounting: every record once, every valid envelope once for its sender

@@ -3,7 +3,6 @@ and decoded with the schemas the file carries (the SDK's official foxglove.* one
 
 from __future__ import annotations
 
-import argparse
 import hashlib
 import json
 import shutil
@@ -15,8 +14,8 @@ import pytest
 from foxglove.messages import Grid, Log, SceneUpdate
 from mcap.reader import make_reader
 
-from swarm.cli import build_parser
-from swarm.core.metrics import searched_after
+from swarm.cli import main
+from swarm.core.metrics import free_coverage_curve, reachable_from
 from swarm.core.route_plan import PLAN_KEY, RoutePlan
 from swarm.net import protocol as P
 from swarm.net import scene as S
@@ -26,7 +25,6 @@ from tests.conftest import Swarm
 from tests.tools.foxglove.decode import decode, decode_grid
 from tests.tools.test_analyse import torn_in_last_chunk
 from tools import export as X
-from tools.commands import export as export_command
 from tools.recording import Logged, RunIndex, StepIndex, read_recording
 
 INFO, WARNING, ERROR = 2, 3, 4  # foxglove.LogLevel
@@ -69,11 +67,7 @@ def out_dict(out: S.Out) -> dict:
 
 
 def step_times(src: Path) -> dict[int, int]:
-    out = {}
-    for r, env in read_recording(src).envelopes():
-        if isinstance(env.msg, P.StepMsg):
-            out.setdefault(env.msg.step, r.log_time)
-    return out
+    return {k: ev.log_time for k, ev in RunIndex.of(read_recording(src)).events().items()}
 
 
 def scene_states(updates: list[tuple[int, dict]], times: dict[int, int]) -> list[dict[str, dict]]:
@@ -120,16 +114,14 @@ def test_stats_are_the_run_s_coverage(exported):
     src, doc, out, _ = exported
     _, messages = read_export(out)
     obstacles = read_recording(src).grid().obstacles
-    free = int((~obstacles).sum())
     stats = [m for _, m in messages["/stats"]]
     assert [m["step"] for m in stats] == list(range(doc["steps"] + 1))
     for k, m in enumerate(stats):
         assert m["coverage"] == pytest.approx(100 * doc["coverage"][k], abs=1e-3)
         assert m["robots_alive"] == len(doc["robots"])
-    first = searched_after([r["path"] for r in doc["robots"]], obstacles.shape, doc["steps"])
-    for k in (0, 10, doc["steps"]):
-        searched_free = int(((first >= 0) & (first <= k) & ~obstacles).sum())
-        assert stats[k]["free_coverage"] == pytest.approx(100 * searched_free / free, abs=1e-3)
+    paths = [r["path"] for r in doc["robots"]]  # free coverage as SPEC and `swarm analyse` define it
+    curve = free_coverage_curve(paths, obstacles, doc["steps"], reachable_from(obstacles, [p[0] for p in paths]))
+    assert [m["free_coverage"] for m in stats] == pytest.approx([100 * c for c in curve], abs=1e-3)
     reported = {tuple(c) for _, e in read_recording(src).envelopes() if isinstance(e.msg, P.SensedMsg)
                 for o in e.msg.observations for c in o.targets}
     assert stats[-1]["targets_found"] == len(reported) <= doc["targets_found"]  # what the swarm was told
@@ -225,7 +217,7 @@ def trail_points(entities: dict[str, dict], robot: int) -> list[tuple[float, flo
 
 
 def test_trail_pieces_join_up_and_a_step_redraws_only_the_newest():
-    steps = [P.StepMsg(k, [(0, k % 2)], [True], 0.0) for k in range(S.TRAIL_PIECE + 3)]
+    steps = [P.StepMsg(k, [(0, k % 2)], [True], 0.0) for k in range(S.KEYFRAME + 2)]  # a keyframe of 6 pieces
     scene = S.Scene(np.zeros((3, 3), bool), config_from_dict({}).bin)
     held: dict[str, dict] = {}
     for m in steps:
@@ -235,8 +227,8 @@ def test_trail_pieces_join_up_and_a_step_redraws_only_the_newest():
         assert trails == ([f"trail/0/{p}" for p in range(m.step // S.TRAIL_PIECE + 1)]
                           if m.step % S.KEYFRAME == 0 else [newest])
         held.update({e["id"]: e for e in robots["entities"]})
-        assert trail_points(held, 0) == [S.cell_xy(c, 3) for c in [s.positions[0] for s in steps[:m.step + 1]]] \
-            or m.step == 0
+        want = [S.cell_xy(s.positions[0], 3) for s in steps[:m.step + 1]]
+        assert trail_points(held, 0) == (want if m.step else [])  # one cell is no line yet
 
 
 def test_scene_has_one_robot_entity_per_robot_at_its_cell(exported):
@@ -453,14 +445,10 @@ def test_a_truncated_recording_exports(recorded_run, tmp_path):
                for _, m in messages["/events"])
 
 
-def parse(argv: list[str]) -> argparse.Namespace:
-    return build_parser().parse_args(["export", *argv])
-
-
 def test_run_prints_one_summary_line(exported, tmp_path, capsys):
     src, doc, _, _ = exported
     out = tmp_path / "sub" / "view.mcap"
-    assert export_command.run(parse([str(src), "--foxglove", str(out)])) == 0
+    assert main(["export", str(src), "--foxglove", str(out)]) == 0
     lines = capsys.readouterr().out.strip().splitlines()
     assert len(lines) == 1 and str(out) in lines[0] and f"{doc['steps'] + 1} steps" in lines[0]
     assert out.exists() and not list(out.parent.glob(".*tmp"))
@@ -472,7 +460,7 @@ def test_missing_or_unreadable_file_is_one_line_and_exit_2(tmp_path, capsys, con
     if content is not None:
         src.write_bytes(content)
     out = tmp_path / "out.mcap"
-    assert export_command.run(parse([str(src), "--foxglove", str(out)])) == 2
+    assert main(["export", str(src), "--foxglove", str(out)]) == 2
     captured = capsys.readouterr()
     err = captured.err.strip().splitlines()
     assert len(err) == 1 and err[0].startswith("swarm export: error: ") and str(src) in err[0]
@@ -483,7 +471,7 @@ def test_refuses_to_overwrite_its_source(recorded_run, tmp_path, capsys):
     src = tmp_path / "copy.mcap"
     shutil.copy(recorded_run[0], src)
     before = src.read_bytes()
-    assert export_command.run(parse([str(src), "--foxglove", str(src)])) == 2
+    assert main(["export", str(src), "--foxglove", str(src)]) == 2
     assert len(capsys.readouterr().err.strip().splitlines()) == 1
     assert src.read_bytes() == before
 
@@ -495,11 +483,11 @@ DATA = Path(__file__).parent / "data"
 #: what the export of each recording in tests/tools/data holds (see export_digest): pinned, so
 #: that a change to the recording tools that changes what they export shows
 PINNED = {
-    "proposed": "c04a83b77e8ca8da239b41a276045c6dc47076e4b91cb1c0f02f19a7bdd8ebad",
-    "binswarm": "64c206a2511a3fc7bff743c8ddf46ea562f4915ea6fd4dfe62fecdf7a9b7a323",
+    "proposed": "46f0667de6e80194f9d8f1187613378b6a08c96de497597af6c8ff1afdc5b85d",
+    "binswarm": "e55c93b457a30b351c75dfe3729ab38b6781831ee1650ece0251464fdd44ef6b",
     # all 41 steps: the 16 of the gap drawn where the run result puts the robots (before, steps 0-4);
     # not "truncated": its torn first segment is joined over, the second one ends the run whole
-    "segments": "36995ca5756c1d81e24b50d5f717e7c682118085495f1d424d717837920c902a",
+    "segments": "177318f945258e5b3f63bdecf25bcc9cd1060a5758e5de5e3d0b9651f8badbcf",
 }
 
 

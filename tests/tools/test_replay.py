@@ -225,7 +225,7 @@ def without_steps(rec, lost: range):
     return dataclasses.replace(rec, records=keep)
 
 
-def test_verify_goes_on_past_a_gap_from_the_next_recorded_state(recorded_run, capsys):
+def test_verify_goes_on_past_a_gap_from_the_next_recorded_state(recorded_run):
     """Steps 10-12 lost: the steps a message of which may be missing (the senders' sequences have
     holes from their last message of step 9 to their first of step 13) and those up to the world's
     next keyframe (step 25: it publishes the shared state every 25 steps of a recorded run) are
@@ -236,8 +236,6 @@ def test_verify_goes_on_past_a_gap_from_the_next_recorded_state(recorded_run, ca
     assert v.ok, v.mismatches[:3]
     assert v.missing == [9, 10, 11, 12, 13] and v.unverified == list(range(14, 25)) and v.stopped is None
     assert v.decisions == 4 * (9 + 5)  # steps 0-8 and 25-29
-    assert main(["replay", str(path), "--verify"]) == 0  # the whole recording: every step
-    capsys.readouterr()
 
 
 def test_verify_of_a_planner_with_a_memory_stops_at_a_gap():

@@ -73,8 +73,9 @@ def check_foxglove(value: str) -> tuple[str, int]:
 
 
 def write_outputs(args: argparse.Namespace, result, scenario, config, run_id: str, record: str | None,
-                  announce: bool = False) -> str:
-    """The run result JSON and Fig. 5 where --json / --plot / the defaults say; what was written."""
+                  announce: bool = False, summary: str | None = None) -> str:
+    """The run result JSON and Fig. 5 (titled ``summary``, the printed line, if there is one)
+    where --json / --plot / the defaults say; what was written."""
     written = []
     json_out = args.json or (None if args.no_files else f"out/launch/{run_id}.json")
     if json_out:
@@ -87,7 +88,7 @@ def write_outputs(args: argparse.Namespace, result, scenario, config, run_id: st
         snapshots = bin_snapshots_from_paths(scenario.grid.obstacles, result.path_arrays(), config,
                                              {min(10, result.steps), result.steps})
         plot_fig5(scenario.grid.obstacles, result.path_arrays(), snapshots, plot_out, scenario.targets,
-                  result.summary(scenario.grid.obstacles))
+                  summary or result.summary(scenario.grid.obstacles))
         written.append(plot_out)
         if announce:
             print(f"plot: {plot_out}")
@@ -136,10 +137,11 @@ def run(args: argparse.Namespace) -> int:
         print(f"swarm launch: stopped ({signal_name}) after step {partial.steps} of {scenario.steps}; all "
               f"processes ended; the partial result (\"interrupted\": true): {where}", file=sys.stderr)
         return 130
-    print(result.summary(scenario.grid.obstacles))
+    summary = result.summary(scenario.grid.obstacles)
+    print(summary)
     if record:
         print(f"recording: {record}")
-    write_outputs(args, result, scenario, config, run_id, record, announce=True)
+    write_outputs(args, result, scenario, config, run_id, record, announce=True, summary=summary)
     if sup.ready_at is not None:
         log.info("swarm up and ready in %.2f s", sup.ready_at - sup.started_at)
     return 0

@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import argparse
 import sys
-import threading
 
 from swarm.net.commands import endpoints, foxglove_address
 from swarm.planners.config import OptionError
@@ -63,17 +62,15 @@ def serve_foxglove(file: str, host: str, port: int) -> int:
     one line and exit 2."""
     from tools.foxglove import player
 
-    stop = threading.Event()
-
     def ready(bound: int, summary) -> None:
         print(f"{file}: {summary.steps} steps of run {summary.run or '?'} ({summary.robots} robots) served to "
               f"Foxglove at ws://{host}:{bound} with playback controls (Open connection > Foxglove WebSocket; "
               "layout: tools/foxglove/layout.json); Ctrl-C to stop", file=sys.stderr, flush=True)
 
     try:
-        player.serve(file, host, port, stop=stop, on_ready=ready)
-    except KeyboardInterrupt:
-        stop.set()
+        player.serve(file, host, port, on_ready=ready)
+    except KeyboardInterrupt:  # Ctrl-C: the server is stopped on the way out
+        pass
     except RecordingError as e:
         raise OptionError(str(e).splitlines()[0]) from None
     except RuntimeError as e:

@@ -20,13 +20,14 @@ def run(args: argparse.Namespace) -> int:
         json_out, plot_out = "out/sim/run.json", "out/sim/fig5.png"
     snapshots = {0, min(10, scenario.steps), scenario.steps}
     out = simulate(scenario, args.algorithm, config, snapshot_steps=snapshots)
-    print(out.result.summary(scenario.grid.obstacles))
+    summary = out.result.summary(scenario.grid.obstacles)
+    print(summary)
     if json_out:
         Path(json_out).parent.mkdir(parents=True, exist_ok=True)
         out.result.write(json_out)
         print(f"run result: {json_out}")
     if plot_out:
         plot_fig5(scenario.grid.obstacles, out.result.path_arrays(), out.bin_snapshots, plot_out,
-                  scenario.targets, out.result.summary(scenario.grid.obstacles))
+                  scenario.targets, summary)
         print(f"plot: {plot_out}")
     return 0

@@ -32,8 +32,7 @@ def test_free_coverage_counts_sensed_walls_only_in_total_coverage():
     # rows 1-4, cols 0-2: 12 cells, 4 of them wall; free coverage 8/10
     assert result.coverage[-1] == 12 / 25
     assert "48.00 % of all cells, 80.00 % of reachable free cells" in result.summary(obstacles)
-    assert result.free_coverage(obstacles) == M.free_coverage_curve(
-        result.path_arrays(), obstacles, result.steps, M.reachable_from(obstacles, [(2, 1)]))[-1]
+    assert result.free_coverage(obstacles) == 0.8
 
 
 def test_without_the_map_the_summary_says_which_coverage_it_is():

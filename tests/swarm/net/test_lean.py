@@ -44,7 +44,7 @@ def test_process_modules_import_no_tools(module):
 
 def test_the_viewer_imports_the_sdk_only():
     loaded = imported_by("import swarm.net.commands.view")
-    assert "foxglove" in loaded
+    assert "foxglove" in loaded and "websockets" not in loaded  # the client's, not the server's
     assert not loaded & {*HEAVY, "tools"}, sorted(loaded & {*HEAVY, "tools"})
 
 

@@ -4,13 +4,14 @@ as the core computes them from the paths), whatever the paths."""
 from __future__ import annotations
 
 import numpy as np
+import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from swarm.core.bin import BinParams
-from swarm.core.metrics import searched_after
+from swarm.core.metrics import free_coverage_curve, reachable_from, searched_after
 from swarm.net import protocol as P
-from swarm.net.scene import TOPIC_BIN, TOPIC_COVERAGE, TOPIC_ROBOTS, Scene
+from swarm.net.scene import TOPIC_BIN, TOPIC_COVERAGE, TOPIC_ROBOTS, TOPIC_STATS, Scene
 from swarm.planners.config import PlannerConfig
 from swarm.sim import bin_snapshots_from_paths
 from tests.tools.foxglove.decode import decode_grid
@@ -52,6 +53,9 @@ def test_coverage_and_bin_are_the_core_s_from_the_paths(walk):
                                                                           [True] * len(paths), 0.0))}
         assert np.array_equal(decode_grid(outs[TOPIC_COVERAGE], "searched").astype(bool), (first >= 0) & (first <= k))
         assert np.array_equal(decode_grid(outs[TOPIC_BIN], "activity"), want[k].astype(np.float32))
+        reach = reachable_from(obstacles, [p[0] for p in paths])  # SPEC's free coverage: these maps have pockets
+        free = free_coverage_curve(paths, obstacles, steps, reach)[k]
+        assert outs[TOPIC_STATS]["free_coverage"] == pytest.approx(100 * free, abs=1e-3)
         robots = {e["id"] for e in outs[TOPIC_ROBOTS]["entities"]}
         assert {f"robot/{i}" for i in range(len(paths))} <= robots
 

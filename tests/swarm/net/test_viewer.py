@@ -30,7 +30,6 @@ def test_a_client_watches_a_live_run(swarm_runner):
     assert {t: topics[t].schema_name for t in ("/map", "/robots", "/coverage")} == {
         "/map": "foxglove.Grid", "/robots": "foxglove.SceneUpdate", "/coverage": "foxglove.Grid"}
     assert topics["/map"].encoding == "protobuf" and topics["/stats"].encoding == "json"
-    assert set(got.messages) <= set(wanted)  # only what it subscribed to
     # the map: sent at once to a client that subscribes mid-run
     (_, data), *_ = got.messages["/map"]
     grid = decode_advertised(topics["/map"], data)

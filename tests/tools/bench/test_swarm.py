@@ -51,6 +51,12 @@ def test_security_pairs_alternate_and_take_medians(tmp_path, capsys):
     assert r["secure"] is False and r["insecure_step_ms"] is None and r["pairs"] == 0
 
 
+def test_pairs_run_abba():
+    from tools.bench.swarm import abba
+
+    assert [abba(n) for n in (1, 2, 3)] == ["B", "BBA", "BBAAB"]  # after the row's own run, an A
+
+
 def test_live_view_runs_alternate_abba_and_report_the_viewer(tmp_path, capsys):
     """--swarm-foxglove 2: the row's run, then watched, watched, unwatched (ABBA), a client in a
     process of its own; the medians, the viewer's CPU and what the client received."""

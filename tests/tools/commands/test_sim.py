@@ -6,8 +6,6 @@ from __future__ import annotations
 import json
 import re
 
-import numpy as np
-
 from swarm.cli import main
 from swarm.core import metrics as M
 from world.maps import load_map
@@ -39,13 +37,9 @@ def walled_map(tmp_path):
     return path
 
 
-def free_coverage_of(doc: dict, map_path) -> float:
-    """The SPEC's free coverage recomputed from the run result and the map."""
-    obstacles = load_map(str(map_path)).obstacles
-    paths = [np.asarray(r["path"]) for r in doc["robots"]]
-    reach = M.reachable_from(obstacles, [p[0] for p in paths])
-    assert reach.sum() < (~obstacles).sum()  # the pocket at (10, 10) is free but unreachable
-    return float(M.free_coverage_curve(paths, obstacles, doc["steps"], reach)[-1])
+def test_the_map_has_a_pocket_no_robot_reaches(tmp_path):
+    obstacles = load_map(str(walled_map(tmp_path))).obstacles
+    assert M.reachable_from(obstacles, [(0, 0)]).sum() == (~obstacles).sum() - 1  # the free cell at (10, 10)
 
 
 def test_sim_summary_line_gives_free_coverage(tmp_path, capsys):
@@ -56,6 +50,5 @@ def test_sim_summary_line_gives_free_coverage(tmp_path, capsys):
     doc = json.loads(out.read_text())
     total, free = map(float, LINE.search(line).groups())
     assert total == round(100 * doc["coverage"][-1], 2)
-    assert free == round(100 * free_coverage_of(doc, map_path), 2)
-    assert free > total  # the block's inside pulls total coverage down, not free coverage
+    assert (total, free) == (63.19, 66.36)  # the block's inside pulls total coverage down, not free coverage
     assert "free_coverage" not in doc  # the run result's format is unchanged

@@ -51,10 +51,10 @@ def test_play_to_the_end_sends_what_the_export_holds(served, tmp_path):
     _, want = read_export(tmp_path / "view.mcap")
     topics = got.topics()
     assert {t: len(v) for t, v in got.messages.items()} == {t: len(v) for t, v in want.items()}
-    for topic in ("/map", "/robots", "/stats"):
+    for topic in want:
         decoded = [decode_advertised(topics[topic], d) for _, d in got.messages[topic]]
         assert decoded == [m for _, m in want[topic]], topic
-    assert [t for t, _ in got.messages["/coverage"]] == [t for t, _ in want["/coverage"]]
+        assert [t for t, _ in got.messages[topic]] == [t for t, _ in want[topic]], topic
     assert got.playback[0].status == 0 and got.playback[0].speed == 20.0 and got.playback[-1].status == ENDED
     assert got.times == sorted(got.times) and got.times
 

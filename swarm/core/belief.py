@@ -14,6 +14,9 @@ import numpy as np
 from swarm.core.bin import BinParams, external_input, integrate
 from swarm.core.geometry import window_slices
 
+#: The 3x3 window's offsets, row-major: a clipped window's cells are these, less the off-map ones.
+_WINDOW = np.array([(dr, dc) for dr in (-1, 0, 1) for dc in (-1, 0, 1)], np.int64)
+
 
 @dataclass
 class Observation:
@@ -54,6 +57,22 @@ class Belief:
             raise ValueError(f"observation window {window.shape} does not fit cell {obs.cell}")
         self.searched[rs, cs] = True
         self.obstacle[rs, cs] = window
+
+    def apply_windows(self, cells: np.ndarray, obstacles: np.ndarray) -> None:
+        """:meth:`apply` for many observations at once: ``cells`` (N, 2) and their clipped windows'
+        obstacle flags one after another, each row-major (as the world sends them). What applying
+        them one by one gives (a cell's flag is the same in every window that holds it), in a few
+        array operations instead of a few per observation: a robot applies the whole swarm's each step."""
+        h, w = self.shape
+        rows = (np.asarray(cells, np.int64)[:, 0, None] + _WINDOW[None, :, 0]).ravel()
+        cols = (np.asarray(cells, np.int64)[:, 1, None] + _WINDOW[None, :, 1]).ravel()
+        on_map = (rows >= 0) & (rows < h) & (cols >= 0) & (cols < w)
+        rows, cols = rows[on_map], cols[on_map]
+        flags = np.asarray(obstacles, bool)
+        if flags.shape != rows.shape:
+            raise ValueError(f"{flags.size} obstacle flags for {rows.size} window cells")
+        self.searched[rows, cols] = True
+        self.obstacle[rows, cols] = flags
 
     def rho(self) -> np.ndarray:
         """The BIN's external input (eq. 6) for this map."""

@@ -4,8 +4,10 @@ Every process of a secured run holds an Ed25519 key and a certificate whose comm
 role (``world``, ``robot3``, ``recorder``, ``supervisor``, ``router``), issued by the run's CA.
 Zenoh's mutual TLS admits only holders of such a certificate, and the router's access control
 (:mod:`swarm.net.acl`) grants each common name its own keys. The same key signs every message
-the process sends (:class:`EnvelopeSigner`, used by :class:`swarm.net.protocol.Encoder`), so a
-recording, which keeps only the certificates, shows who said what.
+the process sends (:class:`swarm.net.signing.EnvelopeSigner`, used by
+:class:`swarm.net.protocol.Encoder`), so a recording, which keeps only the certificates, shows who
+said what. cryptography (X.509) is imported only where certificates are made or checked: a robot
+only reads the paths here and signs with libsodium.
 
 A directory of credentials holds ``ca.pem`` (public), ``ca.key`` (only where certificates are
 issued), and ``ROLE.pem`` / ``ROLE.key`` per process. Directories are made 0700 and key files
@@ -21,11 +23,11 @@ from pathlib import Path
 
 from typing import TYPE_CHECKING
 
-from cryptography.hazmat.primitives import hashes, serialization
-from cryptography.hazmat.primitives.asymmetric.ed25519 import Ed25519PrivateKey, Ed25519PublicKey
+from swarm.net.signing import EnvelopeSigner, KeyFormatError, digest
 
-if TYPE_CHECKING:  # the x509 machinery is imported where certificates are made or checked, not in a robot
+if TYPE_CHECKING:  # cryptography is imported where certificates are made or checked, not in a robot
     from cryptography import x509
+    from cryptography.hazmat.primitives.asymmetric.ed25519 import Ed25519PrivateKey, Ed25519PublicKey
 
 CA_CERT, CA_KEY = "ca.pem", "ca.key"
 ROLE = re.compile(r"^(world|supervisor|recorder|router|rogue|viewer|robot\d{1,5})$")
@@ -99,12 +101,17 @@ def _builder(subject: str, issuer: "x509.Name", key: Ed25519PrivateKey) -> "x509
 
 
 def _key_pem(key: Ed25519PrivateKey) -> bytes:
+    from cryptography.hazmat.primitives import serialization
+
     return key.private_bytes(serialization.Encoding.PEM, serialization.PrivateFormat.PKCS8,
                              serialization.NoEncryption())
 
 
 def _load_key(path: Path, what: str, public: object = None) -> Ed25519PrivateKey:
     """The Ed25519 private key at ``path``; with ``public``, it must be that public key's."""
+    from cryptography.hazmat.primitives import serialization
+    from cryptography.hazmat.primitives.asymmetric.ed25519 import Ed25519PrivateKey
+
     key = serialization.load_pem_private_key(_read(path, what), None)
     if not isinstance(key, Ed25519PrivateKey) or (public is not None and key.public_key() != public):
         raise CredentialError(f"{path} is not the {what}" if public is not None else f"{path} is not an Ed25519 key")
@@ -135,6 +142,7 @@ class Authority:
     @classmethod
     def new(cls, name: str = "binswarm run CA") -> "Authority":
         from cryptography import x509
+        from cryptography.hazmat.primitives.asymmetric.ed25519 import Ed25519PrivateKey
 
         key = Ed25519PrivateKey.generate()
         cert = (_builder(name, _name(name), key)
@@ -155,6 +163,8 @@ class Authority:
 
     @property
     def cert_pem(self) -> bytes:
+        from cryptography.hazmat.primitives import serialization
+
         return self.cert.public_bytes(serialization.Encoding.PEM)
 
     def save(self, directory: str | os.PathLike) -> None:
@@ -172,6 +182,8 @@ class Authority:
         import ipaddress
 
         from cryptography import x509
+        from cryptography.hazmat.primitives import serialization
+        from cryptography.hazmat.primitives.asymmetric.ed25519 import Ed25519PrivateKey
         from cryptography.x509.oid import ExtendedKeyUsageOID
 
         key = Ed25519PrivateKey.generate()
@@ -216,37 +228,20 @@ def common_name(cert: "x509.Certificate") -> str:
     return str(names[0].value) if names else ""
 
 
-def _sha256(data: bytes) -> bytes:
-    h = hashes.Hash(hashes.SHA256())
-    h.update(data)
-    return h.finalize()
-
-
-class EnvelopeSigner:
-    """Signs a process's envelopes: Ed25519 over the SHA-256 of the envelope's bytes. Ed25519
-    hashes what it signs twice with SHA-512; hashing once with SHA-256 first (in hardware here)
-    costs 55 us for a 13 KB token instead of 92, 96 us for an 80 KB one instead of 337: it sits on
-    every hop of the decision chain."""
-
-    def __init__(self, key: Ed25519PrivateKey) -> None:
-        self.key = key
-
-    def sign(self, data: bytes) -> bytes:
-        return self.key.sign(_sha256(data))
-
-
 class EnvelopeVerifier:
-    """Checks what :class:`EnvelopeSigner` signed, with the public key of a certificate."""
+    """Checks what :class:`swarm.net.signing.EnvelopeSigner` signed, with the public key of a certificate."""
 
     def __init__(self, key: Ed25519PublicKey) -> None:
         self.key = key
 
     def verify(self, signature: bytes, data: bytes) -> None:
         """Raises (cryptography's InvalidSignature) unless ``signature`` is over ``data``."""
-        self.key.verify(signature, _sha256(data))
+        self.key.verify(signature, digest(data))
 
 
 def verifier(cert: "x509.Certificate") -> EnvelopeVerifier:
+    from cryptography.hazmat.primitives.asymmetric.ed25519 import Ed25519PublicKey
+
     key = cert.public_key()
     if not isinstance(key, Ed25519PublicKey):
         raise CredentialError(f"the certificate of {common_name(cert)!r} is not an Ed25519 one")
@@ -297,7 +292,10 @@ class Credentials:
 
     def signer(self) -> EnvelopeSigner:
         """What signs this process's envelopes, with its certificate's key."""
-        return EnvelopeSigner(_load_key(self.key, f"key for {self.role}"))
+        try:
+            return EnvelopeSigner.from_pem(_read(self.key, f"key for {self.role}"))
+        except KeyFormatError as e:
+            raise CredentialError(f"{self.key} is not an Ed25519 key ({e})") from None
 
     def tls(self, listening: bool, connecting: bool = True) -> dict:
         """Zenoh's ``transport.link.tls`` section for this process (file paths, never the keys):

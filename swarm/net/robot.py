@@ -12,18 +12,19 @@ transport and waiting, so the paths equal `swarm sim`'s.
 
 from __future__ import annotations
 
+import itertools
 import logging
 import queue
 import threading
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field
 
 import numpy as np
 import zenoh
 
 from swarm.net import protocol as P
-from swarm.core.belief import Belief, Observation
+from swarm.core.belief import Belief
 from swarm.core.bin import BinParams
 from swarm.core.chains import Part, Schedule, part_of, schedule, token_from_parts
 from swarm.core.cooperation import Token, record_decision
@@ -43,6 +44,13 @@ GRACE_PER_ROBOT = 0.01  # s: the same on a loaded machine, per robot of the swar
 HOLD_BOUND = 40.0  # a holder that answers but holds its input this long (10 deadlines) is skipped
 ASK_MAX = 4.0  # the longest pause between asks about a slow holder
 ASK_PER_HOP_S = 0.02  # s: a robot n-th in the order first asks after n of these, if that is longer than its wait
+#: The longest a waiting robot sleeps. Whatever it waits for wakes it at once (every message,
+#: liveliness change and served reply goes through its inbox) and its timed checks say when they
+#: are due, so this is only a backstop: robots that looked every 50 ms woke twenty times a second
+#: for nothing, with a hundred of them waiting their turn on two cores.
+IDLE_WAKE_S = 1.0
+#: What wakes the main thread when a zenoh thread queued something for it to publish.
+WAKE = Inbound("", None)
 
 
 class RobotError(RuntimeError):
@@ -120,8 +128,12 @@ def resynced(st: P.StateMsg, robot: int, shape: tuple[int, int], params: BinPara
     return belief, (None if h < 0 else h)
 
 
-def observation_of(msg: P.ObservationMsg) -> Observation:
-    return Observation(msg.robot, msg.step, msg.cell, msg.obstacle_window(), tuple(msg.targets))
+def apply_observations(belief: Belief, msgs: Iterable[P.ObservationMsg]) -> None:
+    """A step's observations into ``belief``, all at once (`swarm replay --verify` applies them the
+    same way): a robot applies every robot's window every step."""
+    msgs = list(msgs)
+    cells = np.array([m.cell for m in msgs], np.int64).reshape(-1, 2)
+    belief.apply_windows(cells, np.fromiter(itertools.chain.from_iterable(m.obstacles for m in msgs), bool))
 
 
 @dataclass
@@ -228,6 +240,11 @@ class Chain:
                 self.to_publish.append(out)
         return out
 
+    def publishing(self) -> bool:
+        """Whether a served reply waits to be published."""
+        with self._lock:
+            return bool(self.to_publish)
+
     def take_published(self) -> list[P.HeldMsg]:
         with self._lock:
             out, self.to_publish = self.to_publish, []
@@ -284,7 +301,7 @@ class RobotProcess:
                 if fail:
                     raise RobotError(f"robot {self.robot}: timed out waiting for {what}")
                 return None
-            self.take_one(min(left, 0.05))
+            self.take_one(min(left, IDLE_WAKE_S))
 
     def take_one(self, timeout: float) -> None:
         """Publish the replies served since the last call and what a fault delayed until now, then
@@ -317,6 +334,8 @@ class RobotProcess:
         env = self.bus.request(query)
         if env is not None and P.robot_of_role(env.sender) is not None:
             self.bus.reply(query, self.chain.held(env.msg.step))
+            if self.chain.publishing():
+                self.bus.inbox.put(WAKE)  # the main thread publishes it (take_one)
 
     def query_world(self, key: str, msg, expect: type, what: str):
         """A world query with bounded retries and backoff (the world may be restarting)."""
@@ -399,7 +418,7 @@ class RobotProcess:
                     ask_at = min(now + every, base + HOLD_BOUND * wait_s)
                     every = min(every * 2, ASK_MAX * wait_s)
                 ask_at = max(ask_at, time.monotonic() + 0.01)
-            self.take_one(min(max(ask_at - time.monotonic(), 0.001), 0.1))  # any inbox item wakes it up
+            self.take_one(min(max(ask_at - time.monotonic(), 0.001), IDLE_WAKE_S))  # any inbox item wakes it up
 
     def grace(self, wait_s: float) -> float:
         """How long a token or part may trail its sender's move at the world before it counts as
@@ -445,7 +464,7 @@ class RobotProcess:
                 grace = self.grace(wait_s)
                 around.update((p, "moved, no part") for p in missing if p in moved_at and now - moved_at[p] >= grace)
                 check_at = now + (grace if moved_at else wait_s)
-            self.take_one(min(max(check_at - time.monotonic(), 0.001), 0.1))  # any inbox item wakes it up
+            self.take_one(min(max(check_at - time.monotonic(), 0.001), IDLE_WAKE_S))  # any inbox item wakes it up
         gone_around = [p for p in parents if p in around]
         moves: dict[int, P.MoveMsg] = {}
         if gone_around:
@@ -631,8 +650,7 @@ class RobotProcess:
                 if prev_cell is not None:
                     d = heading_of((here[0] - prev_cell[0], here[1] - prev_cell[1]))
                     heading = d if d is not None else heading
-                for i in sorted(got):
-                    belief.apply(observation_of(got[i]))
+                apply_observations(belief, (got[i] for i in sorted(got)))
                 belief.update_bin()
             prev_cell = here
             t_merged = time.perf_counter()

@@ -70,6 +70,19 @@ DONE_WAIT_S = 3.0  # the world exited after the final step: its result must come
 END_FLUSH_S = 0.05  # after announcing the end, before the children are stopped
 
 
+#: What every child gets unless the user's environment says otherwise. numpy's OpenBLAS starts a
+#: thread per core in every process that imports it; a swarm's processes do no BLAS work worth
+#: threads and already outnumber the cores, and that pool is a third of the CPU a robot's imports
+#: take (README, Speed).
+CHILD_ENV = {"OPENBLAS_NUM_THREADS": "1"}
+
+
+def start_window() -> int:
+    """How many robots may be starting at once: two per core (a start is mostly CPU: imports,
+    the TLS handshake, the config query), so that the cores stay busy without thrashing."""
+    return max(4, 2 * (os.cpu_count() or 1))
+
+
 class LaunchError(RuntimeError):
     """The swarm failed; str() is the one-line reason."""
 
@@ -133,6 +146,7 @@ class Supervisor:
     progress_at: float | None = None  # when the step last advanced (None: no step event yet)
     seen_steps: dict[int, P.StepMsg] = field(default_factory=dict)  # every step event: an interrupted run's result
     _conts: list[tuple[float, Child]] = field(default_factory=list)  # (when, child) to SIGCONT
+    _unstarted: list[int] = field(default_factory=list)  # robots still to spawn (spawn_robots)
     _connect: list[str] = field(default_factory=list)
     _workdir: Path | None = None
     _creds: Path | None = None  # the run's credentials directory (0700)
@@ -215,7 +229,7 @@ class Supervisor:
 
     def spawn(self, role: str, argv: list[str]) -> Child:
         cmd = [sys.executable, "-m", "swarm.cli", *argv]
-        env = {**os.environ, LEASE_ENV: str(lease_for(self.scenario.robots))}
+        env = {**CHILD_ENV, **os.environ, LEASE_ENV: str(lease_for(self.scenario.robots))}
         err = self._relay.pipe() if self._relay is not None else None
         try:
             child = Child(role, subprocess.Popen(cmd, stdin=subprocess.DEVNULL, stderr=err, start_new_session=True,
@@ -225,6 +239,21 @@ class Supervisor:
                 os.close(err)
         self.children.append(child)
         return child
+
+    def spawn_robots(self) -> None:
+        """Start robots, in id order, while fewer than :func:`start_window` of them are starting
+        (spawned, running, not yet alive on the bus). Started all at once, a hundred robots
+        thrash two cores: each takes several times its CPU to import and open its TLS session,
+        and some cannot open it within their connect timeout (README, Speed)."""
+        if not self._unstarted:
+            return
+        starting = sum(1 for c in self.children if P.robot_of_role(c.role) is not None
+                       and c.role not in self.alive and c.poll() is None)
+        for _ in range(start_window() - starting):
+            if not self._unstarted:
+                break
+            k = self._unstarted.pop(0)
+            self.spawn(P.role_of_robot(k), self.robot_argv(k))
 
     def running(self, role: str) -> Child | None:
         for c in reversed(self.children):
@@ -369,6 +398,7 @@ class Supervisor:
     def tick(self) -> None:
         """Due SIGCONTs, and children that exited: deaths reported, world and recorder restarted."""
         now = time.monotonic()
+        self.spawn_robots()
         for when, child in [c for c in self._conts if c[0] <= now]:
             child.signal(signal.SIGCONT)
             self._conts.remove((when, child))
@@ -460,8 +490,8 @@ class Supervisor:
                             "; DIR holds ca.pem, robotK.pem and robotK.key from `swarm credentials issue`"
                             if self.secure else "")
             else:
-                for k in range(self.scenario.robots):
-                    self.spawn(P.role_of_robot(k), self.robot_argv(k))
+                self._unstarted = list(range(self.scenario.robots))
+                self.spawn_robots()
             result = self.watch(bus)
             self._outcome = 0
             return result
@@ -572,6 +602,7 @@ class Supervisor:
             role = item.key.rsplit("/", 1)[-1]
             if item.alive and role not in self.alive:
                 self.alive.add(role)
+                self.spawn_robots()  # it is up: the next one may start
                 if self.ready_at is None and all(P.role_of_robot(i) in self.alive for i in range(self.scenario.robots)):
                     self.ready_at = time.monotonic()
             elif not item.alive and role in self.alive:

@@ -32,6 +32,32 @@ def test_order_skips_dead_robots():
     assert sorted(order) == [0, 2]
 
 
+def literal_order(positions: np.ndarray, seed: int, step: int, alive: np.ndarray) -> list[int]:
+    """Algorithm 4 as written: from the seeded first robot, the nearest unordered one (lower id on ties)."""
+    ids = [i for i in range(len(positions)) if alive[i]]
+    pos = positions.tolist()
+    order = [ids[int(rng_for(seed, step, -1, Purpose.ORDER).integers(len(ids)))]] if ids else []
+    rest = [i for i in ids if i not in order]
+    while rest:
+        r0, c0 = pos[order[-1]]
+        nxt = min(rest, key=lambda i: ((pos[i][0] - r0) ** 2 + (pos[i][1] - c0) ** 2, i))
+        order.append(nxt)
+        rest.remove(nxt)
+    return order
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.integers(1, 150), st.sampled_from([3, 12, 60, 200]), st.integers(0, 2**32 - 1))
+def test_the_order_is_algorithm_4s_on_crowded_and_sparse_swarms(n, side, seed):
+    """Past NEAREST robots the order walks partial neighbour lists: on swarms packed into a few
+    cells (shared cells, many ties) and spread over a large map, with robots left out, it is still
+    the literal nearest-neighbour chain."""
+    rng = np.random.default_rng(seed)
+    positions = rng.integers(0, side, (n, 2))
+    alive = rng.random(n) > 0.2
+    assert decision_order(positions, seed % 997, 5, alive) == literal_order(positions, seed % 997, 5, alive)
+
+
 def test_vbin_update_marks_the_predicted_windows():
     belief = Belief.empty((8, 8))
     belief.searched[:2, :] = True

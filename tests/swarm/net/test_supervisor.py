@@ -182,3 +182,42 @@ def test_an_interrupted_launch_leaves_its_result_and_stops_robots_elsewhere(swar
     assert doc["interrupted"] is True and doc["steps"] > 0
     assert all(len(r["path"]) == doc["steps"] + 1 for r in doc["robots"]) and len(doc["coverage"]) == doc["steps"] + 1
     assert plot.stat().st_size > 0 and os.path.getsize(out) > 0
+
+
+def test_robots_start_a_window_at_a_time(monkeypatch):
+    """At most start_window() robots are starting at once; one that comes up, or exits, lets the
+    next one start, in id order, until all have been spawned."""
+    from world.scenario import build_scenario
+    from swarm.net import supervisor as S
+
+    class Child:  # a child process that runs until told otherwise
+        def __init__(self, role):
+            self.role, self.returncode = role, None
+
+        def poll(self):
+            return self.returncode
+
+    spawned: list[str] = []
+
+    def spawn(self, role, argv):
+        spawned.append(role)
+        self.children.append(Child(role))
+        return self.children[-1]
+
+    monkeypatch.setattr(S.Supervisor, "spawn", spawn)
+    monkeypatch.setattr(S, "start_window", lambda: 3)
+    sup = S.Supervisor(build_scenario("random:12x12:seed=1", robots=7, steps=5, seed=0), "proposed")
+    sup._unstarted = list(range(7))
+    sup.spawn_robots()
+    assert spawned == ["robot0", "robot1", "robot2"]
+    sup.spawn_robots()
+    assert len(spawned) == 3  # nobody came up yet
+    sup.alive.add("robot1")
+    sup.spawn_robots()
+    assert spawned[3:] == ["robot3"]
+    sup.children[0].returncode = 1  # robot0 died before it came up: its place goes too
+    sup.spawn_robots()
+    assert spawned[4:] == ["robot4"]
+    sup.alive.update({"robot2", "robot3", "robot4"})
+    sup.spawn_robots()
+    assert spawned[5:] == ["robot5", "robot6"] and not sup._unstarted

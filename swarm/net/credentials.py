@@ -295,7 +295,7 @@ class Credentials:
         try:
             return EnvelopeSigner.from_pem(_read(self.key, f"key for {self.role}"))
         except KeyFormatError as e:
-            raise CredentialError(f"{self.key} is not an Ed25519 key ({e})") from None
+            raise CredentialError(f"{self.key}: {e}") from None
 
     def tls(self, listening: bool, connecting: bool = True) -> dict:
         """Zenoh's ``transport.link.tls`` section for this process (file paths, never the keys):

@@ -56,10 +56,5 @@ class EnvelopeSigner:
     def from_pem(cls, pem: bytes) -> "EnvelopeSigner":
         return cls(seed_of_pem(pem))
 
-    @property
-    def public_key(self) -> bytes:
-        """The raw 32-byte public key (what the certificate holds)."""
-        return bytes(self._key.verify_key)
-
     def sign(self, data: bytes) -> bytes:
         return self._key.sign(digest(data)).signature

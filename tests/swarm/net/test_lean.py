@@ -40,6 +40,7 @@ def imported_by(code: str) -> set[str]:
 def test_process_modules_import_no_tools(module):
     loaded = imported_by(f"import {module}")
     assert not loaded & {*HEAVY, *VIEW, "tools"}, sorted(loaded & {*HEAVY, *VIEW, "tools"})
+    assert "cryptography" not in loaded  # they sign with libsodium (swarm.net.signing)
 
 
 def test_the_viewer_imports_the_sdk_only():
@@ -101,3 +102,5 @@ def test_launched_processes_are_lean(swarm_runner, tmp_path):
     for pid, (role, packages) in seen.items():
         allowed = {"mcap"} if role == "record" else set()
         assert heavy_in(packages) <= allowed, f"{role} (pid {pid}) has {sorted(heavy_in(packages) - allowed)} mapped"
+        if role == "robot":  # signs with libsodium; only who makes or checks certificates loads cryptography
+            assert "nacl" in packages and "cryptography" not in packages, sorted(packages)

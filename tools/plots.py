@@ -18,7 +18,7 @@ from typing import Any
 
 import numpy as np
 
-from swarm.core.metrics import searched_after
+from swarm.core.metrics import found_mask, searched_after
 
 #: Robot entries per column of a robot legend: more robots get more columns, not a taller legend.
 LEGEND_ROWS = 16
@@ -90,15 +90,6 @@ def cell_axes(ax: Any, shape: tuple[int, int]) -> None:
     ax.set_ylabel("row")
 
 
-def found_targets(paths: list[np.ndarray], targets: np.ndarray, shape: tuple[int, int], upto: int) -> np.ndarray:
-    """Bool per target: inside some robot's 3x3 window by step ``upto`` (the core's rule, as Suc)."""
-    t = np.asarray(targets, dtype=np.int64).reshape(-1, 2)
-    if not len(t):
-        return np.zeros(0, dtype=bool)
-    first = searched_after(paths, shape, upto)
-    return first[t[:, 0], t[:, 1]] >= 0
-
-
 def unsensed_obstacles(obstacles: np.ndarray, paths: list[np.ndarray], upto: int) -> np.ndarray:
     """Obstacle cells no window covered by step ``upto``: the BIN holds them as unsearched, so
     on a heatmap they look like free space still to search unless drawn apart."""
@@ -117,7 +108,7 @@ def draw_targets(ax: Any, paths: list[np.ndarray], targets: np.ndarray | None, s
     if targets is None or not len(targets):
         return
     t = np.asarray(targets, dtype=np.int64).reshape(-1, 2)
-    found = found_targets(paths, t, shape, upto)
+    found = found_mask(paths, t, shape, upto)
     size = _marker_size(shape)
     for mask, style, name in ((found, FOUND_STYLE, "found"), (~found, MISSED_STYLE, "missed")):
         ax.plot(t[mask, 1], t[mask, 0], linestyle="none", markersize=size * (1.25 if name == "found" else 0.9),

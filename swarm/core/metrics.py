@@ -190,16 +190,21 @@ def steps_to(curve: ArrayLike, level: float) -> int | None:
     return int(hit[0]) if hit.size else None
 
 
-def targets_found(paths: Sequence[ArrayLike], targets: ArrayLike, shape: Sequence[int], steps: int) -> int:
-    """Number of targets whose cell was inside some window by ``steps`` (O_searched, eq. 26)."""
+def found_mask(paths: Sequence[ArrayLike], targets: ArrayLike, shape: Sequence[int], steps: int) -> NDArray[np.bool_]:
+    """Per target, whether its cell was inside some window by ``steps`` (O_searched, eq. 26)."""
     t = np.asarray(targets, dtype=np.int64).reshape(-1, 2)
     if len(t) == 0:
-        return 0
+        return np.zeros(0, dtype=bool)
     first = searched_after(paths, shape, steps)
     h, w = first.shape
     if t[:, 0].min() < 0 or t[:, 0].max() >= h or t[:, 1].min() < 0 or t[:, 1].max() >= w:
         raise ValueError(f"target cell outside the {h}x{w} grid")
-    return int(np.count_nonzero(first[t[:, 0], t[:, 1]] >= 0))
+    return first[t[:, 0], t[:, 1]] >= 0
+
+
+def targets_found(paths: Sequence[ArrayLike], targets: ArrayLike, shape: Sequence[int], steps: int) -> int:
+    """Number of targets whose cell was inside some window by ``steps`` (:func:`found_mask`)."""
+    return int(np.count_nonzero(found_mask(paths, targets, shape, steps)))
 
 
 def reachable_from(obstacles: ArrayLike, starts: ArrayLike) -> NDArray[np.bool_]:

@@ -76,7 +76,7 @@ def test_found_and_missed_targets_are_drawn_apart(scene, fig5):
     found, missed = lines["targets found (3/4)"], lines["targets missed (1/4)"]
     assert found.get_marker() != missed.get_marker() and found.get_color() != missed.get_color()
     assert [tuple(map(int, xy)) for xy in zip(missed.get_ydata(), missed.get_xdata())] == [(12, 12)]
-    assert plots.found_targets(paths, targets, obstacles.shape, len(paths[0]) - 1).tolist() == \
+    assert M.found_mask(paths, targets, obstacles.shape, len(paths[0]) - 1).tolist() == \
         [tuple(t) != (12, 12) for t in targets]  # all but the missed one
 
 

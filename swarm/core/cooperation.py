@@ -37,8 +37,8 @@ def decision_order(positions: np.ndarray, seed: int, step: int, alive: np.ndarra
     computes it every step, so it is built from one vectorised pass: each robot's ``NEAREST``
     nearest by (squared distance, id), sorted, which the chain walks until it finds an unordered
     one (a robot becomes the chain's end once, so each list is walked once); only a robot whose
-    nearest are all ordered needs a pass over the whole row. 0.07 ms at 32 robots against 0.2
-    for a pass per link (``tests/swarm/core/test_cooperation.py`` checks it against that).
+    nearest are all ordered needs a pass over the whole row (README, "Speed", times it;
+    ``tests/swarm/core/test_cooperation.py`` checks it against the literal definition).
     """
     ids = [i for i in range(len(positions)) if alive is None or alive[i]]
     if not ids:

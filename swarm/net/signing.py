@@ -2,10 +2,10 @@
 the process's certificate (swarm.net.credentials makes and checks the certificates).
 
 Every message is signed as it is sent, so signing sits on every hop of the decision chain and in
-every process of the swarm. libsodium (through PyNaCl) signs in 21 us where cryptography's OpenSSL
-binding takes 36, and a process that signs with it never loads cryptography (6.7 MB resident and
-40 ms of import per process; `swarm bench --swarm` has the figures). Ed25519 signatures are
-deterministic: both libraries give the same bytes, so recordings verify as before.
+every process of the swarm. libsodium (through PyNaCl) signs faster than cryptography's OpenSSL
+binding, and a process that signs with it never loads cryptography, a large library (README,
+"Speed", has the figures). Ed25519 signatures are deterministic: both libraries give the same
+bytes, so recordings verify as before.
 """
 
 from __future__ import annotations
@@ -41,8 +41,8 @@ def seed_of_pem(pem: bytes) -> bytes:
 
 def digest(data: bytes) -> bytes:
     """What is signed: SHA-256 of the envelope. Ed25519 hashes its message twice with SHA-512;
-    hashing once with SHA-256 first (in hardware here: 10 us for a 13 KB token) keeps a large
-    token's signature near a small message's."""
+    hashing once with SHA-256 first (in hardware here) keeps a large token's signature near a
+    small message's."""
     return hashlib.sha256(data).digest()
 
 

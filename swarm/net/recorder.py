@@ -5,8 +5,9 @@ latest messages in a cache (swarm.net.transport), so a recorder restarted after 
 fetches what was published while none ran (its history; the readers take a message that two
 segments hold once). A gap in a publisher's sequence that no cache filled is recorded as
 missed. Zenoh callbacks only enqueue; one thread owns the MCAP writer (it has no locks). Chunks
-are closed every 0.1 s -- also while the bus is quiet -- or every 200 messages, so a SIGKILL
-loses a tenth of a second of the file, which the caches still hold for the next recorder.
+are closed every 30 ms -- also while the bus is quiet -- or every 200 messages, so a SIGKILL
+loses the last 30 ms of the file, which the caches still hold for the next recorder
+(docs/recording.md says why 30 ms).
 SIGTERM finishes the file properly (summary and index). The file's layout (channels, metadata,
 map attachment) is in swarm/net/recording_format.py.
 
@@ -43,7 +44,7 @@ from world.maps import format_map, load_map
 
 log = logging.getLogger(__name__)
 
-FLUSH_EVERY_S = 0.1
+FLUSH_EVERY_S = 0.03
 FLUSH_EVERY_MESSAGES = 200
 DRAIN_AFTER_DONE_S = 0.3
 
@@ -96,7 +97,7 @@ class McapSink:
         self.unflushed += 1
 
     def maybe_flush(self) -> None:
-        """Close the open chunk every 0.1 s (also when idle) or every 200 messages."""
+        """Close the open chunk every FLUSH_EVERY_S (also when idle) or every 200 messages."""
         if self.unflushed >= FLUSH_EVERY_MESSAGES or time.monotonic() - self.last_flush >= FLUSH_EVERY_S:
             self.writer.flush()
             self.file.flush()

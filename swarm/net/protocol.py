@@ -361,10 +361,6 @@ class ObservationMsg(Message):
         if self.obstacles[(r - r0) * (c1 - c0) + (c - c0)]:
             raise ProtocolError("cell: a robot cannot stand on an obstacle")
 
-    def obstacle_window(self) -> np.ndarray:
-        r0, r1, c0, c1 = self.window
-        return np.array(self.obstacles, bool).reshape(r1 - r0, c1 - c0)
-
 
 class TokenMsg(Message):
     """The decision token of Algorithm 4, from one robot to its successor in the order."""

@@ -60,8 +60,9 @@ def lease_ms() -> int:
 #: A publisher's cache holds about CACHE_BYTES of its latest messages, CACHE_MIN to CACHE_MAX of
 #: them. What a restarted recorder fetches is what its predecessor had not yet written (30 ms,
 #: swarm.net.recorder) and what was sent before the world noticed it gone and waited
-#: (swarm.net.world): 32 moves cover that at the fastest steps (7 ms, 4 robots), and a large token
-#: (80 KB on 100x100) costs no more than a third of a megabyte a key.
+#: (swarm.net.world). Tokens are the tightest: 9 of 13 KB (40x40) cover 30 ms at the fastest steps
+#: (7-8 ms, 4 robots), and a large token (80 KB on 100x100) costs no more than a third of a megabyte
+#: a key.
 CACHE_BYTES, CACHE_MIN, CACHE_MAX = 1 << 17, 4, 32
 #: The declared publishers a process keeps; the least recently used one goes beyond that. Under
 #: local chains a robot sends a part to each of a few dozen neighbours a step (27 at 128 robots on

@@ -140,9 +140,11 @@ def test_robot_restart(swarm_runner):
 def test_binswarm_recordings_verify_across_a_freeze_and_a_restart(swarm_runner, spec):
     """binswarm keeps its plan in the planner memory: a frozen robot still has it when it
     resumes, a restarted one starts without it, and verify must tell the two apart (by the
-    sender's sequence numbers, not by liveliness: a 1.5 s freeze outlasts the 1 s lease too)."""
+    sender's sequence numbers, not by liveliness: a 1.5 s freeze outlasts the 1 s lease too).
+    600 steps: at about 10 ms a step, 250 of them could end before a fresh binswarm process (imports,
+    its compiled kernels, a TLS session) was back to resynchronise."""
     mcap = swarm_runner.tmp / "binswarm.mcap"
-    code, _, err, doc = swarm_runner.launch(*LONG, "--algorithm", "binswarm", "--deadline", "1", "--record", str(mcap),
+    code, _, err, doc = swarm_runner.launch(*LONG[:-1], "600", "--algorithm", "binswarm", "--deadline", "1", "--record", str(mcap),
                                             "--fault", spec, timeout=90)
     assert code == 0, err[-3000:]
     assert "resynchronised" in err

@@ -392,4 +392,5 @@ def test_fuzzed_observations_are_refused_or_valid(body, limits):
     except P.ProtocolError:
         return
     assert limits.shape is None or (0 <= msg.cell[0] < 10 and 0 <= msg.cell[1] < 12)
-    assert not msg.obstacle_window()[msg.cell[0] - msg.window[0], msg.cell[1] - msg.window[2]]
+    r0, r1, c0, c1 = msg.window
+    assert not msg.obstacles[(msg.cell[0] - r0) * (c1 - c0) + (msg.cell[1] - c0)]  # row-major over the window

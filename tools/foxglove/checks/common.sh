@@ -30,5 +30,15 @@ stop_launch() {
 trap stop_launch EXIT
 trap 'exit 130' INT TERM
 
+# scenario MAP STEPS ROBOTS ALGORITHM (each optional): the run both checks launch, as LAUNCH (the
+# `swarm launch` command line without its outputs) and MAP, STEPS, ROBOTS, ALGORITHM
+scenario() {
+  MAP=${1:-random:40x40:seed=3}
+  STEPS=${2:-150}
+  ROBOTS=${3:-4}
+  ALGORITHM=${4:-proposed}
+  LAUNCH=("${SWARM[@]}" launch --map "$MAP" --steps "$STEPS" --robots "$ROBOTS" --algorithm "$ALGORITHM")
+}
+
 # elapsed T0: seconds since T0 (date +%s.%N)
 elapsed() { python3 -c "import sys, time; print(f'{time.time() - float(sys.argv[1]):.2f}')" "$1"; }

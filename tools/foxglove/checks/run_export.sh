@@ -8,18 +8,14 @@
 set -u
 cd "$(dirname "$0")" || exit 2
 . ./common.sh
-MAP=${1:-random:40x40:seed=3}
-STEPS=${2:-150}
-ROBOTS=${3:-4}
-ALGORITHM=${4:-proposed}
+scenario "${@:1:4}"
 LIVE_SCHEMAS=${5:-}
 OUT=$(mktemp -d "${TMPDIR:-/tmp}/binswarm-foxglove-export.XXXXXX") || exit 2
 echo "outputs: $OUT"
 echo "map $MAP, $STEPS steps, $ROBOTS robots, $ALGORITHM"
 
 T0=$(date +%s.%N)
-CMD=("${SWARM[@]}" launch --map "$MAP" --steps "$STEPS" --robots "$ROBOTS" --algorithm "$ALGORITHM"
-     --record "$OUT/run.mcap" --no-files --quiet)
+CMD=("${LAUNCH[@]}" --record "$OUT/run.mcap" --no-files --quiet)
 echo "+ ${CMD[*]}"
 "${CMD[@]}" > "$OUT/launch.out" 2> "$OUT/launch.err" &
 LPID=$!

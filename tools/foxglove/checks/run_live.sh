@@ -9,10 +9,7 @@
 set -u
 cd "$(dirname "$0")" || exit 2
 . ./common.sh
-MAP=${1:-random:40x40:seed=3}
-STEPS=${2:-150}
-ROBOTS=${3:-4}
-ALGORITHM=${4:-proposed}
+scenario "$@"
 MAX_CLIENT_S=180       # the client's bound (it normally ends when the viewer closes the connection)
 OUT=$(mktemp -d "${TMPDIR:-/tmp}/binswarm-foxglove-live.XXXXXX") || exit 2
 echo "outputs: $OUT"
@@ -21,8 +18,7 @@ URL="ws://127.0.0.1:$PORT"
 echo "map $MAP, $STEPS steps, $ROBOTS robots, $ALGORITHM; viewer on $URL"
 
 T0=$(date +%s.%N)
-CMD=("${SWARM[@]}" launch --map "$MAP" --steps "$STEPS" --robots "$ROBOTS" --algorithm "$ALGORITHM"
-     --foxglove "127.0.0.1:$PORT" --no-files --no-record --quiet)
+CMD=("${LAUNCH[@]}" --foxglove "127.0.0.1:$PORT" --no-files --no-record --quiet)
 echo "+ ${CMD[*]}"
 "${CMD[@]}" > "$OUT/launch.out" 2> "$OUT/launch.err" &
 LPID=$!

@@ -37,7 +37,8 @@ def swarm_roles(needle: str) -> dict[int, str]:
     roles = {}
     for pid in processes_with(needle):
         try:
-            argv = Path(f"/proc/{pid}/cmdline").read_bytes().decode(errors="replace").split("\0")
+            # a forked robot's command line is one string (swarm.net.forkserver names it with setproctitle)
+            argv = Path(f"/proc/{pid}/cmdline").read_bytes().decode(errors="replace").replace("\0", " ").split()
         except OSError:
             continue
         if "swarm.cli" in argv:

@@ -14,6 +14,8 @@ import time
 from dataclasses import dataclass
 from pathlib import Path
 
+from swarm.net.forkserver import Forked
+
 log = logging.getLogger(__name__)
 
 KILL_WAIT_S = 0.5  # reaping a SIGKILLed child
@@ -49,7 +51,7 @@ def proc_hwm_kb(pid: int) -> int | None:
 @dataclass
 class Child:
     role: str
-    proc: subprocess.Popen
+    proc: subprocess.Popen | Forked  # started anew, or forked (swarm.net.forkserver)
     reported: bool = False  # its exit has been handled
     cpu_s: float = 0.0  # utime + stime, last read (at its exit: the final figure)
     hwm_kb: int = 0  # peak RSS, last read while it ran

@@ -51,6 +51,7 @@ from swarm.core.result import RunResult
 from world.scenario import Scenario
 from swarm.net.children import EXIT_CANNOT_SERVE, KILL_WAIT_S, RELAY_FLUSH_S, Child, StderrRelay, wait_exit
 from swarm.net.acl import access_control
+from swarm.net.forkserver import FORK_ENV, ForkError, Forked, ForkServer
 from swarm.net.credentials import Authority, Credentials, private_dir
 from swarm.net.transport import (LEASE_ENV, RECORDER_WAIT_S, Bus, ConnectError, free_port, lease_for, loopback,
                                  open_session, parse_endpoint)
@@ -159,6 +160,7 @@ class Supervisor:
     _world_gone_at: float | None = None  # the world exited after the final step
     _closer: threading.Thread | None = None
     _relay: StderrRelay | None = None
+    _forks: ForkServer | None = None  # where the robots are forked from (None: each is started anew)
     _outcome: int = 1  # launch's exit code for how run() ended (0, 1 failed, 130 stopped)
 
     def __post_init__(self) -> None:
@@ -227,18 +229,48 @@ class Supervisor:
                     shutil.copyfile(pem, d / pem.name)
         return d
 
-    def spawn(self, role: str, argv: list[str]) -> Child:
-        cmd = [sys.executable, "-m", "swarm.cli", *argv]
-        env = {**CHILD_ENV, **os.environ, LEASE_ENV: str(lease_for(self.scenario.robots))}
+    @property
+    def child_env(self) -> dict[str, str]:
+        return {**CHILD_ENV, **os.environ, LEASE_ENV: str(lease_for(self.scenario.robots))}
+
+    def start_fork_server(self) -> None:
+        """Start the server the robots are forked from (swarm.net.forkserver), so that its imports
+        overlap with the router's and the other processes' start; off with BINSWARM_FORK=0."""
+        if self.external_robots or os.environ.get(FORK_ENV, "1") == "0":
+            return
         err = self._relay.pipe() if self._relay is not None else None
         try:
-            child = Child(role, subprocess.Popen(cmd, stdin=subprocess.DEVNULL, stderr=err, start_new_session=True,
-                                                 env=env))
+            self._forks = ForkServer(self.child_env, stderr=err, preload=(self.planner.__module__,))
+        except (OSError, ForkError) as e:
+            log.warning("no fork server (%s): robots start as new processes", e)
+        finally:
+            if err is not None:
+                os.close(err)
+
+    def spawn(self, role: str, argv: list[str]) -> Child:
+        """Start ``swarm ARGV`` as ``role``: a robot forked from the fork server while it works,
+        anything else (and a robot when it does not) as a new process."""
+        err = self._relay.pipe() if self._relay is not None else None
+        try:
+            proc = self._forked(argv, err) if P.robot_of_role(role) is not None else None
+            if proc is None:
+                proc = subprocess.Popen([sys.executable, "-m", "swarm.cli", *argv], stdin=subprocess.DEVNULL,
+                                        stderr=err, start_new_session=True, env=self.child_env)
+            child = Child(role, proc)
         finally:
             if err is not None:
                 os.close(err)
         self.children.append(child)
         return child
+
+    def _forked(self, argv: list[str], err: int | None) -> Forked | None:
+        if self._forks is None:
+            return None
+        try:
+            return self._forks.spawn(argv, err)
+        except ForkError as e:
+            log.warning("%s: robots start as new processes from now on", e)
+            return None
 
     def spawn_robots(self) -> None:
         """Start robots, in id order, while fewer than :func:`start_window` of them are starting
@@ -448,6 +480,7 @@ class Supervisor:
         self._relay = StderrRelay()
         handlers = _redirect_log_handlers(self._relay.stream())
         try:
+            self.start_fork_server()
             listen, local = self.endpoint()
             creds = acl = None
             if self.secure:
@@ -507,6 +540,9 @@ class Supervisor:
                     if bus is not None and self._outcome != 0:  # a finished run's robots stop on its done
                         self.announce_end(bus)
                     self.stop_children(grace)
+                    if self._forks is not None:
+                        self._forks.close()
+                        self._forks = None
                     self._self_cpu_s = time.process_time() - self._self_cpu0
                     if bus is not None:
                         self.close_bus(bus)

@@ -20,13 +20,11 @@ from it (``resume``) and re-announces that step.
 from __future__ import annotations
 
 import logging
-import os
 import queue
 import threading
 import time
 from pathlib import Path
 
-import msgpack
 import numpy as np
 import zenoh
 
@@ -37,6 +35,7 @@ from swarm.planners.config import PlannerConfig, config_to_dict
 from swarm.core.result import RunResult
 from world.scenario import Scenario
 from swarm.net.credentials import Credentials
+from swarm.net.snapshot import Snapshot, SnapshotError
 from swarm.net.transport import RECORDER_SETTLE_S, RECORDER_WAIT_S, Bus, ConnectError, join
 from world.model import World
 
@@ -67,7 +66,7 @@ class WorldProcess:
                  deadline_s: float = 30.0, start_timeout_s: float = 60.0, snapshot: str | None = None) -> None:
         self.bus, self.scenario, self.algorithm = bus, scenario, algorithm
         self.deadline_s, self.start_timeout_s = deadline_s, start_timeout_s
-        self.snapshot = Path(snapshot) if snapshot else None
+        self.snapshot = Snapshot(Path(snapshot)) if snapshot else None
         grid = scenario.grid
         self.world = World(grid.obstacles, scenario.targets, scenario.starts)
         self.n = scenario.robots
@@ -299,36 +298,41 @@ class WorldProcess:
 
     # -- snapshots -----------------------------------------------------------------------------
     def save(self) -> None:
-        """Write the snapshot a restarted world resumes from (atomically: write, then rename)."""
+        """Write what a restarted world resumes from (swarm.net.snapshot): the state, and this
+        step's record of the paths, the coverage and the timing."""
         if self.snapshot is None:
             return
-        doc = {"step": self.step, "positions": self.world.positions.tolist(), "paths": self.paths,
-               "coverage": self.coverage, "searched": P.pack_bool_grid(self.world.searched),
-               "found": self.world.found.tolist(), "absent_since": {str(k): v for k, v in self.absent_since.items()},
-               "timing": self.timing, "q": P.pack_float_grid(self.belief.Q),
-               "known": P.pack_bool_grid(self.belief.searched), "known_obstacle": P.pack_bool_grid(self.belief.obstacle)}
-        tmp = self.snapshot.with_suffix(".tmp")
-        tmp.write_bytes(msgpack.packb(doc, use_bin_type=True))
-        os.replace(tmp, self.snapshot)
+        state = {"step": self.step, "positions": self.world.positions.tolist(),
+                 "searched": P.pack_bool_grid(self.world.searched), "found": self.world.found.tolist(),
+                 "absent_since": {str(k): v for k, v in self.absent_since.items()},
+                 "q": P.pack_float_grid(self.belief.Q), "known": P.pack_bool_grid(self.belief.searched),
+                 "known_obstacle": P.pack_bool_grid(self.belief.obstacle)}
+        record = {"step": self.step, "cells": [p[-1] for p in self.paths], "coverage": self.coverage[-1],
+                  "timing": self.timing[-1] if self.step > 0 else None}
+        self.snapshot.save(state, record)
 
     def load(self) -> bool:
         """Resume from the snapshot; False when there is none."""
-        if self.snapshot is None or not self.snapshot.exists():
+        try:
+            saved = self.snapshot.load() if self.snapshot is not None else None
+        except SnapshotError as e:
+            raise WorldError(f"cannot resume: {e}") from None
+        if saved is None:
             return False
-        doc = msgpack.unpackb(self.snapshot.read_bytes(), raw=False, strict_map_key=False)
+        doc, records = saved
         self.step = int(doc["step"])
         self.world.positions[:] = np.array(doc["positions"], dtype=np.int64)
-        self.paths = [[tuple(c) for c in p] for p in doc["paths"]]
-        self.coverage = list(doc["coverage"])
+        self.paths = [[tuple(r["cells"][i]) for r in records] for i in range(self.n)]
+        self.coverage = [r["coverage"] for r in records]
+        self.timing = [r["timing"] for r in records[1:]]
         self.world.searched[:] = P.unpack_bool_grid(doc["searched"], self.shape)
         self.world.found[:] = np.array(doc["found"], bool)
         self.absent_since = {int(k): int(v) for k, v in doc["absent_since"].items()}
-        self.timing = list(doc["timing"])
         self.belief = Belief(P.unpack_bool_grid(doc["known"], self.shape),
                              P.unpack_bool_grid(doc["known_obstacle"], self.shape),
                              P.unpack_float_grid(doc["q"], self.shape, -self.config.bin.D, self.config.bin.B),
                              self.config.bin)
-        log.warning("world resumed at step %d from %s", self.step, self.snapshot)
+        log.warning("world resumed at step %d from %s", self.step, self.snapshot.path)
         return True
 
     # -- the run -------------------------------------------------------------------------------

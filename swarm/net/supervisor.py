@@ -270,6 +270,8 @@ class Supervisor:
             return self._forks.spawn(argv, err)
         except ForkError as e:
             log.warning("%s: robots start as new processes from now on", e)
+            self._forks.close()
+            self._forks = None
             return None
 
     def spawn_robots(self) -> None:

@@ -125,3 +125,32 @@ def test_a_launch_forks_its_robots_and_gets_sims_paths(monkeypatch, fork):
     assert kinds == {"world": subprocess.Popen, "robot0": robot, "robot1": robot, "robot2": robot}
     assert result.paths == simulate(scenario, "proposed").result.paths
     assert subreaper() == 0
+
+
+def test_a_supervisor_whose_server_fails_starts_robots_anew(monkeypatch, caplog):
+    """A fork error is logged once and the robot is started with subprocess instead (the run
+    goes on); the server is not asked again."""
+    import subprocess
+
+    from swarm.net.supervisor import Supervisor
+    from world.scenario import build_scenario
+
+    class Gone:
+        calls = 0
+
+        def spawn(self, argv, stderr):
+            Gone.calls += 1
+            raise F.ForkError("the fork server failed: gone")
+
+        def close(self):
+            pass
+
+    sup = Supervisor(build_scenario("random:12x12:seed=1", robots=2, steps=3, seed=0), "proposed", secure=False)
+    sup._forks = Gone()
+    started = []
+    monkeypatch.setattr(subprocess, "Popen", lambda cmd, **kw: started.append(cmd) or "popen")
+    child = sup.spawn("robot0", ["robot", "--id", "0"])
+    assert child.proc == "popen" and started[0][1:] == ["-m", "swarm.cli", "robot", "--id", "0"]
+    assert Gone.calls == 1 and "robots start as new processes" in caplog.text
+    assert sup.spawn("robot1", ["robot", "--id", "1"]).proc == "popen" and Gone.calls == 1
+    assert sup.spawn("world", ["world"]).proc == "popen" and len(started) == 3

@@ -11,6 +11,8 @@ import ipaddress
 import logging
 import socket
 import sys
+import threading
+import time
 
 from swarm.net.commands import check_fps, check_run_id, endpoints, foxglove_address
 from swarm.net.credentials import Authority, CredentialError, private_dir
@@ -21,7 +23,7 @@ from swarm.planners import planner_class
 from swarm.planners.config import OptionError
 from swarm.sim import bin_snapshots_from_paths
 from tools.commands import check_output, check_run_outputs, planner_config, scenario_from
-from tools.plots import plot_fig5
+from tools.plots import plot_fig5, pyplot
 
 log = logging.getLogger("swarm")
 
@@ -95,6 +97,15 @@ def write_outputs(args: argparse.Namespace, result, scenario, config, run_id: st
     return ", ".join(written) or (f"recording {record}" if record else "nothing written (--no-files)")
 
 
+def warm_plotting(sup: Supervisor, poll_s: float = 0.1) -> None:
+    """Import matplotlib once the swarm is up (not while it starts, which it would slow): after a
+    Ctrl-C the supervisor has 0.9 s to write the partial result and its plot, and importing
+    matplotlib alone took 0.4 s of that on a busy box."""
+    while sup.ready_at is None and not sup.final_seen:
+        time.sleep(poll_s)
+    pyplot()
+
+
 def run(args: argparse.Namespace) -> int:
     scenario = scenario_from(args)
     check_run_outputs(args)
@@ -122,6 +133,8 @@ def run(args: argparse.Namespace) -> int:
                      progress=sys.stderr.isatty() and not args.quiet, record=record, faults=faults,
                      secure=not args.insecure, ca_dir=args.credentials, keep_credentials=args.keep_credentials)
     install_signal_handlers()
+    if args.plot or (not args.no_files and args.json is None):
+        threading.Thread(target=warm_plotting, args=(sup,), name="warm-plotting", daemon=True).start()
     try:
         result = sup.run()
     except LaunchError as e:

@@ -43,7 +43,7 @@ from swarm.core.cooperation import Token
 from swarm.core.geometry import heading_of
 from swarm.net import protocol as P
 from swarm.net.recording_format import KIND_LIVELINESS, liveliness_alive
-from swarm.net.robot import (apply_observations, part_to_msg, resynced, token_around, token_from_msg, token_of_parts,
+from swarm.net.robot import (observation_windows, part_to_msg, resynced, token_around, token_from_msg, token_of_parts,
                              token_to_msg)
 from swarm.net.transport import free_port, open_session
 from swarm.planners import DecisionContext, make_planner, take_turn
@@ -218,8 +218,9 @@ def verify(rec: Recording) -> Verification:
                 last_decided[i] = k - 1
             stale = False
         else:
+            windows = observation_windows(inputs.observations[j] for j in live)
             for i in live:
-                apply_observations(beliefs[i], (inputs.observations[j] for j in live))
+                beliefs[i].apply_windows(*windows)
                 beliefs[i].update_bin()
         sched = schedule(positions, seed, k, alive, separation)  # separation None: Algorithm 4's chain
         order = sched.order

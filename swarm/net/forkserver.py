@@ -13,9 +13,9 @@ its zombie and signals it by PID while it is ours, as it does every process it s
 subprocess. multiprocessing's forkserver keeps its children to itself, which is why it is not
 used. The robot's command line reads as the one it would have been started with (setproctitle).
 
-Wire: a Unix socket pair. The supervisor sends ``{"entry": "module:function", "argv": [...]}``
-with the robot's stderr as an attached descriptor; it gets ``{"pid": N}`` from the first fork,
-then ``{"reaped": M}`` once the robot is the supervisor's child.
+Wire: a Unix socket pair. The supervisor sends ``{"argv": [...]}`` (what follows
+``python -m swarm.cli``) with the robot's stderr as an attached descriptor; it gets ``{"pid": N}``
+from the first fork, then ``{"reaped": M}`` once the robot is the supervisor's child.
 """
 
 from __future__ import annotations
@@ -34,11 +34,18 @@ from collections.abc import Sequence
 log = logging.getLogger(__name__)
 
 FORK_ENV = "BINSWARM_FORK"  # 0: the supervisor starts every robot as a new process
-PRELOAD = ("swarm.cli", "swarm.net.commands.robot")  # what a robot process imports
-ENTRY = "swarm.cli:main"
+#: The command line every child of a launch runs (by name: this layer cannot import it), and what
+#: a robot process imports besides it.
+CLI = "swarm.cli"
+PRELOAD = (CLI, "swarm.net.commands.robot")
 MAX_MESSAGE = 1 << 16
 FORK_TIMEOUT_S = 30.0  # the first request waits for the server's imports (seconds on a loaded box)
 PR_SET_CHILD_SUBREAPER = 36
+
+
+def command_line(argv: Sequence[str]) -> list[str]:
+    """``python -m swarm.cli ARGV``: how a child is started anew, and how a forked one is named."""
+    return [sys.executable, "-m", CLI, *argv]
 
 
 class ForkError(RuntimeError):
@@ -99,7 +106,7 @@ class ForkServer:
         if the server cannot (the caller then starts the process with subprocess)."""
         if self.broken:
             raise ForkError("the fork server is not available")
-        request = json.dumps({"entry": ENTRY, "argv": list(argv)}).encode()
+        request = json.dumps({"argv": list(argv)}).encode()
         try:
             socket.send_fds(self._sock, [request], [] if stderr is None else [stderr])
             pid = self._receive()["pid"]
@@ -141,8 +148,8 @@ def serve(sock: socket.socket) -> tuple[dict, list[int]] | None:
             return None
         try:
             request = json.loads(data)
-            if not isinstance(request.get("entry"), str) or not all(isinstance(a, str) for a in request["argv"]):
-                raise ValueError("entry and argv must be strings")
+            if not all(isinstance(a, str) for a in request["argv"]):
+                raise ValueError("argv must be strings")
         except (ValueError, KeyError, TypeError, AttributeError) as e:
             log.error("fork server: a malformed request dropped: %s", e)
             for fd in fds:
@@ -173,14 +180,13 @@ def become(request: dict, fds: list[int]) -> int:
     null = os.open(os.devnull, os.O_RDONLY)
     os.dup2(null, 0)
     os.close(null)
-    module, _, function = request["entry"].partition(":")
     try:
         import setproctitle
 
-        setproctitle.setproctitle(" ".join([sys.executable, "-m", module, *request["argv"]]))
+        setproctitle.setproctitle(" ".join(command_line(request["argv"])))
     except ImportError:  # a name is a convenience: the process runs the same without it
         pass
-    return int(getattr(importlib.import_module(module), function)(request["argv"]) or 0)
+    return int(importlib.import_module(CLI).main(request["argv"]) or 0)
 
 
 def main(argv: list[str]) -> int:

@@ -128,12 +128,13 @@ def resynced(st: P.StateMsg, robot: int, shape: tuple[int, int], params: BinPara
     return belief, (None if h < 0 else h)
 
 
-def apply_observations(belief: Belief, msgs: Iterable[P.ObservationMsg]) -> None:
-    """A step's observations into ``belief``, all at once (`swarm replay --verify` applies them the
-    same way): a robot applies every robot's window every step."""
+def observation_windows(msgs: Iterable[P.ObservationMsg]) -> tuple[np.ndarray, np.ndarray]:
+    """A step's observations as :meth:`Belief.apply_windows` takes them: their cells, and their
+    windows' obstacle flags one after another (`swarm replay --verify` builds them the same way,
+    once a step for all the robots it re-runs)."""
     msgs = list(msgs)
     cells = np.array([m.cell for m in msgs], np.int64).reshape(-1, 2)
-    belief.apply_windows(cells, np.fromiter(itertools.chain.from_iterable(m.obstacles for m in msgs), bool))
+    return cells, np.fromiter(itertools.chain.from_iterable(m.obstacles for m in msgs), bool)
 
 
 @dataclass
@@ -650,7 +651,7 @@ class RobotProcess:
                 if prev_cell is not None:
                     d = heading_of((here[0] - prev_cell[0], here[1] - prev_cell[1]))
                     heading = d if d is not None else heading
-                apply_observations(belief, (got[i] for i in sorted(got)))
+                belief.apply_windows(*observation_windows(got[i] for i in sorted(got)))
                 belief.update_bin()
             prev_cell = here
             t_merged = time.perf_counter()

@@ -51,7 +51,7 @@ from swarm.core.result import RunResult
 from world.scenario import Scenario
 from swarm.net.children import EXIT_CANNOT_SERVE, KILL_WAIT_S, RELAY_FLUSH_S, Child, StderrRelay, wait_exit
 from swarm.net.acl import access_control
-from swarm.net.forkserver import FORK_ENV, ForkError, Forked, ForkServer
+from swarm.net.forkserver import FORK_ENV, ForkError, Forked, ForkServer, command_line
 from swarm.net.credentials import Authority, Credentials, private_dir
 from swarm.net.transport import (LEASE_ENV, RECORDER_WAIT_S, Bus, ConnectError, free_port, lease_for, loopback,
                                  open_session, parse_endpoint)
@@ -254,7 +254,7 @@ class Supervisor:
         try:
             proc = self._forked(argv, err) if P.robot_of_role(role) is not None else None
             if proc is None:
-                proc = subprocess.Popen([sys.executable, "-m", "swarm.cli", *argv], stdin=subprocess.DEVNULL,
+                proc = subprocess.Popen(command_line(argv), stdin=subprocess.DEVNULL,
                                         stderr=err, start_new_session=True, env=self.child_env)
             child = Child(role, proc)
         finally:

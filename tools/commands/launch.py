@@ -85,8 +85,8 @@ def write_outputs(args: argparse.Namespace, result, scenario, config, run_id: st
         written.append(json_out)
         if announce:
             print(f"run result: {json_out}")
-    if args.plot or (not args.no_files and args.json is None):
-        plot_out = args.plot or f"out/launch/{run_id}.png"
+    plot_out = plot_path(args, run_id)
+    if plot_out:
         snapshots = bin_snapshots_from_paths(scenario.grid.obstacles, result.path_arrays(), config,
                                              {min(10, result.steps), result.steps})
         plot_fig5(scenario.grid.obstacles, result.path_arrays(), snapshots, plot_out, scenario.targets,
@@ -95,6 +95,13 @@ def write_outputs(args: argparse.Namespace, result, scenario, config, run_id: st
         if announce:
             print(f"plot: {plot_out}")
     return ", ".join(written) or (f"recording {record}" if record else "nothing written (--no-files)")
+
+
+def plot_path(args: argparse.Namespace, run_id: str) -> str | None:
+    """Where Fig. 5 goes: --plot, or beside the default result (none with --json or --no-files)."""
+    if args.plot or (not args.no_files and args.json is None):
+        return args.plot or f"out/launch/{run_id}.png"
+    return None
 
 
 def warm_plotting(sup: Supervisor, poll_s: float = 0.1) -> None:
@@ -133,7 +140,7 @@ def run(args: argparse.Namespace) -> int:
                      progress=sys.stderr.isatty() and not args.quiet, record=record, faults=faults,
                      secure=not args.insecure, ca_dir=args.credentials, keep_credentials=args.keep_credentials)
     install_signal_handlers()
-    if args.plot or (not args.no_files and args.json is None):
+    if plot_path(args, run_id):
         threading.Thread(target=warm_plotting, args=(sup,), name="warm-plotting", daemon=True).start()
     try:
         result = sup.run()
